@@ -1,0 +1,41 @@
+"""Names used across the stages, in one place (as mcap's ``well_known.py``)."""
+
+from __future__ import annotations
+
+# --- MCAP: schemas, encodings, topics -----------------------------------------------------------
+ROS2_PROFILE = "ros2"
+ROS2_SCHEMA_ENCODING = "ros2msg"
+CDR_ENCODING = "cdr"
+JSON_ENCODING = "json"
+JSONSCHEMA_ENCODING = "jsonschema"
+
+JOINT_STATE_SCHEMA = "sensor_msgs/msg/JointState"
+FOXGLOVE_POSE_SCHEMA = "foxglove.PoseInFrame"
+FOXGLOVE_JOINT_STATES_SCHEMA = "foxglove.JointStates"
+
+DEFAULT_JOINT_TOPIC = "/joint_states"
+DEFAULT_POSE_TOPIC = "/ee_pose"
+
+# Names of the pose channels, in the order they are stored (position, then quaternion x, y, z, w).
+POSE_CHANNELS = ("x", "y", "z", "qx", "qy", "qz", "qw")
+
+# MCAP metadata records of ours.
+LABEL_METADATA = "ordirl.label"
+PROPOSAL_METADATA = "ordirl.proposal"
+
+# --- Campaign directory layout ---------------------------------------------------------------------
+MANIFEST_FILE = "manifest.json"
+DATASET_FILE = "dataset.parquet"
+MODEL_DIR = "model"
+PROPOSALS_DIR = "proposals"
+RECORDING_FILE = "ordirl.rrd"
+LABELS_TEMPLATE_FILE = "labels_template.csv"
+
+# --- Defaults of the paper (Sec. IV) ---------------------------------------------------------------
+DEFAULT_TIERS = ("bad", "medium", "good")
+DEFAULT_N_BASIS = 12  # Sec. IV-C: 12 kernels per degree of freedom
+DEFAULT_SIGMA = 0.25  # Sec. IV: ordinal noise, a fourth of a tier's span
+DEFAULT_LATENT_DIM = 3  # Sec. IV-C
+DEFAULT_BATCH_SIZE = 5  # Sec. IV-C: batches of 5
+EXPLOIT_KAPPA = 2.0  # Sec. III-A
+KAPPA_CAP = 10.0  # Eq. (8)

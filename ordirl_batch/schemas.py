@@ -1,0 +1,44 @@
+"""JSON schemas of our records, loaded from ``schemas/`` (shipped inside the wheel).
+
+In a source checkout or an editable install the folder is the repository's top-level
+``schemas/``; in a wheel it is ``ordirl_batch/schemas/``.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+from pathlib import Path
+from typing import Any
+
+import jsonschema
+
+from ordirl_batch.errors import OrdirlError
+
+_HERE = Path(__file__).resolve().parent
+_CANDIDATES = (_HERE / "schemas", _HERE.parent / "schemas")
+
+
+def schema_dir() -> Path:
+    for folder in _CANDIDATES:
+        if folder.is_dir():
+            return folder
+    raise OrdirlError(f"schema folder not found (looked in {', '.join(map(str, _CANDIDATES))})")
+
+
+@functools.cache
+def load_schema(name: str) -> dict[str, Any]:
+    """Load ``schemas/<name>.schema.json``."""
+    path = schema_dir() / f"{name}.schema.json"
+    if not path.is_file():
+        raise OrdirlError(f"no schema named {name!r}", path)
+    return json.loads(path.read_text())
+
+
+def validate(obj: Any, name: str, source: str | Path | None = None) -> None:
+    """Check ``obj`` against the schema ``name``; raise :class:`OrdirlError` naming the field."""
+    try:
+        jsonschema.validate(obj, load_schema(name))
+    except jsonschema.ValidationError as e:
+        field = "/".join(str(p) for p in e.absolute_path) or "<root>"
+        raise OrdirlError(f"{name} record, field {field}: {e.message}", source) from None

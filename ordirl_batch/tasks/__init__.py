@@ -1,0 +1,1 @@
+"""Synthetic tasks with a known reward, for tests and the paper's experiments (Sec. IV)."""
