@@ -1,0 +1,245 @@
+"""The campaign directory: its paths, ``manifest.json`` and ``dataset.parquet``.
+
+:class:`Manifest` is a frozen record checked against ``schemas/manifest.schema.json``;
+:class:`Campaign` reads and writes the two files atomically (temp file + ``os.replace``), and
+checks ``dataset.parquet`` against ``schemas/dataset.schema.json`` (column names and dtypes).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from importlib.metadata import PackageNotFoundError, version
+from pathlib import Path
+from typing import Any
+
+import polars as pl
+
+from ordirl_batch import atomic
+from ordirl_batch.constants import (
+    DATASET_FILE,
+    MANIFEST_FILE,
+    MODEL_DIR,
+    PROPOSALS_DIR,
+    RECORDING_FILE,
+)
+from ordirl_batch.errors import CampaignError, OrdirlError
+from ordirl_batch.schemas import load_schema, validate
+
+FORMAT_VERSION = 1
+_VERSIONED_PACKAGES = ("ordirl-batch", "numpy", "polars", "mcap", "mcap-ros2-support")
+
+
+def package_versions() -> dict[str, str]:
+    """Versions of the packages that shape the campaign's numbers (``manifest.versions``)."""
+    out = {}
+    for name in _VERSIONED_PACKAGES:
+        try:
+            out[name] = version(name)
+        except PackageNotFoundError:
+            out[name] = "unknown"
+    return out
+
+
+@dataclass(frozen=True)
+class Manifest:
+    """``manifest.json``: what every stage needs to interpret ``dataset.parquet``.
+
+    Attributes:
+        tiers: tier names, worst to best (``C >= 2``).
+        channels: joint names or pose channels, in weight order (``d``).
+        topic: the MCAP topic read.
+        schema_name: its schema (``sensor_msgs/msg/JointState``, ``foxglove.JointStates`` or
+            ``foxglove.PoseInFrame``).
+        n_basis: basis functions per channel ``B``; weights have ``d * B`` entries.
+        n_phase: phase grid points used for the fit.
+        align: ``"phase"`` or ``"dtw"``.
+        iteration: number of the last proposal batch written (0 before any).
+        versions: package name -> version.
+    """
+
+    tiers: tuple[str, ...]
+    channels: tuple[str, ...]
+    topic: str
+    schema_name: str
+    n_basis: int
+    n_phase: int
+    align: str = "phase"
+    iteration: int = 0
+    versions: Mapping[str, str] = field(default_factory=package_versions)
+    format_version: int = FORMAT_VERSION
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "tiers", tuple(self.tiers))
+        object.__setattr__(self, "channels", tuple(self.channels))
+        object.__setattr__(self, "versions", dict(self.versions))
+        validate(self.to_json(), "manifest")
+
+    @property
+    def n_dofs(self) -> int:
+        return len(self.channels)
+
+    @property
+    def n_weights(self) -> int:
+        return len(self.channels) * self.n_basis
+
+    def replace(self, **changes: Any) -> Manifest:
+        """A copy with some fields changed (validated again)."""
+        return dataclasses.replace(self, **changes)
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "format_version": self.format_version,
+            "tiers": list(self.tiers),
+            "channels": list(self.channels),
+            "topic": self.topic,
+            "schema_name": self.schema_name,
+            "n_basis": self.n_basis,
+            "n_phase": self.n_phase,
+            "align": self.align,
+            "iteration": self.iteration,
+            "versions": dict(self.versions),
+        }
+
+    @classmethod
+    def from_json(cls, obj: Mapping[str, Any], source: str | Path | None = None) -> Manifest:
+        try:
+            validate(obj, "manifest", source)
+        except OrdirlError as e:
+            raise CampaignError(str(e)) from None
+        return cls(**{f.name: obj[f.name] for f in dataclasses.fields(cls)})
+
+
+def dataset_columns() -> tuple[str, ...]:
+    """Column names of ``dataset.parquet``, in order (from ``schemas/dataset.schema.json``)."""
+    return tuple(load_schema("dataset")["required"])
+
+
+def dataset_dtypes(manifest: Manifest) -> dict[str, pl.DataType]:
+    """The polars dtype of every ``dataset.parquet`` column for this manifest."""
+    d, D = manifest.n_dofs, manifest.n_weights
+    return {
+        "episode_id": pl.String(), "source": pl.String(), "sha256": pl.String(),
+        "tier": pl.Enum(list(manifest.tiers)), "rater": pl.String(), "note": pl.String(),
+        "iteration": pl.Int64(), "duration_s": pl.Float64(), "n_samples": pl.Int64(),
+        "weights": pl.Array(pl.Float64, D), "recon_rmse": pl.Float64(),
+        "partial": pl.Boolean(), "pos_min": pl.Array(pl.Float64, d),
+        "pos_max": pl.Array(pl.Float64, d),
+    }
+
+
+def empty_dataset(manifest: Manifest) -> pl.DataFrame:
+    """A ``dataset.parquet`` frame with no rows and the right columns and dtypes."""
+    return pl.DataFrame(schema=dataset_dtypes(manifest))
+
+
+def check_dataset(df: pl.DataFrame, manifest: Manifest, source: str | Path | None = None) -> None:
+    """Raise :class:`CampaignError` unless ``df`` has exactly the documented columns and dtypes."""
+    want = dataset_dtypes(manifest)
+    if tuple(df.columns) != dataset_columns():
+        missing = sorted(set(want) - set(df.columns))
+        extra = sorted(set(df.columns) - set(want))
+        raise CampaignError(f"dataset columns differ from schemas/dataset.schema.json "
+                            f"(missing {missing}, extra {extra}, or out of order)", source)
+    for name, dtype in want.items():
+        if df.schema[name] != dtype:
+            raise CampaignError(f"dataset column {name!r} has dtype {df.schema[name]}, "
+                                f"expected {dtype}", source)
+    ids = df["episode_id"]
+    if ids.null_count() or ids.n_unique() != df.height:
+        raise CampaignError("dataset column 'episode_id' must be unique and non-null", source)
+
+
+class Campaign:
+    """A campaign directory and the paths inside it.
+
+    ``Campaign(root)`` does not touch the disk; :meth:`exists` says whether a manifest is there.
+    """
+
+    def __init__(self, root: str | Path):
+        self.root = Path(root)
+
+    def __repr__(self) -> str:
+        return f"Campaign({str(self.root)!r})"
+
+    @property
+    def manifest_path(self) -> Path:
+        return self.root / MANIFEST_FILE
+
+    @property
+    def dataset_path(self) -> Path:
+        return self.root / DATASET_FILE
+
+    @property
+    def model_dir(self) -> Path:
+        return self.root / MODEL_DIR
+
+    @property
+    def proposals_dir(self) -> Path:
+        return self.root / PROPOSALS_DIR
+
+    @property
+    def recording_path(self) -> Path:
+        return self.root / RECORDING_FILE
+
+    def iteration_dir(self, iteration: int) -> Path:
+        """``proposals/iter_XXX`` for a proposal batch."""
+        return self.proposals_dir / f"iter_{int(iteration):03d}"
+
+    def exists(self) -> bool:
+        return self.manifest_path.is_file()
+
+    # --- manifest -------------------------------------------------------------------------------
+    def read_manifest(self) -> Manifest:
+        path = self.manifest_path
+        if not path.is_file():
+            raise CampaignError("no campaign manifest here (run `ordirl ingest` first)", path)
+        try:
+            obj = json.loads(path.read_text())
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+            raise CampaignError(f"manifest is not readable JSON ({e})", path) from None
+        return Manifest.from_json(obj, path)
+
+    def write_manifest(self, manifest: Manifest) -> None:
+        atomic.write_json(self.manifest_path, manifest.to_json())
+
+    # --- dataset --------------------------------------------------------------------------------
+    def read_dataset(self, manifest: Manifest | None = None) -> pl.DataFrame:
+        """``dataset.parquet`` as a polars frame (``tier`` an Enum of the manifest's tiers)."""
+        manifest = manifest or self.read_manifest()
+        path = self.dataset_path
+        if not path.is_file():
+            raise CampaignError("no dataset in this campaign (run `ordirl ingest` first)", path)
+        try:
+            df = pl.read_parquet(path)
+        except Exception as e:  # polars raises several unrelated types for a bad file
+            raise CampaignError(f"dataset is not readable parquet ({type(e).__name__})",
+                                path) from None
+        check_dataset(df, manifest, path)
+        return df
+
+    def write_dataset(self, df: pl.DataFrame, manifest: Manifest | None = None) -> None:
+        manifest = manifest or self.read_manifest()
+        check_dataset(df, manifest, self.dataset_path)
+        atomic.write_with(self.dataset_path, lambda tmp: df.write_parquet(tmp))
+
+    def write(self, manifest: Manifest, df: pl.DataFrame) -> None:
+        """Write manifest and dataset together: both temp files are made before either replace."""
+        check_dataset(df, manifest, self.dataset_path)
+        self.root.mkdir(parents=True, exist_ok=True)
+        with atomic.atomic_path(self.dataset_path) as tmp_ds, \
+                atomic.atomic_path(self.manifest_path) as tmp_man:
+            df.write_parquet(tmp_ds)
+            tmp_man.write_text(json.dumps(manifest.to_json(), indent=2) + "\n")
+        # atomic_path replaced the manifest first, then the dataset (exit order of the contexts).
+
+
+def tier_index(df: pl.DataFrame) -> list[int]:
+    """Tier index per row (``tier.to_physical()``), -1 for unlabelled rows."""
+    return df["tier"].to_physical().fill_null(-1).cast(pl.Int64).to_list()
+
+
+__all__: Sequence[str] = ("Campaign", "Manifest", "check_dataset", "dataset_columns",
+                          "dataset_dtypes", "empty_dataset", "package_versions", "tier_index")

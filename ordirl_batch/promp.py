@@ -1,0 +1,147 @@
+"""The linear trajectory model of Eq. (9): ``y_t = Psi_t^T omega + eps``, as in a ProMP.
+
+Normalised Gaussian basis functions equally spaced in phase ``s in [0, 1]``; weights by ridge
+least squares, all demonstrations and all channels in one solve; the inverse (weights ->
+trajectory at any number of steps) in the same module.
+
+Weight layout is **dof-major**: ``W[n, j * n_basis + b]`` is basis ``b`` of channel ``j``.
+No function here mutates its inputs (movement_primitives normalises the caller's time array in
+place; we copy).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ordirl_batch.errors import InputDataError
+
+DEFAULT_N_PHASE = 100  # phase grid points used for the fit when the caller does not say
+DEFAULT_RIDGE = 1e-6  # Tikhonov term added to Psi^T Psi (whose diagonal is ~ T / n_basis)
+
+
+def phase_grid(n_steps: int) -> np.ndarray:
+    """``n_steps`` equally spaced phases from 0 to 1 inclusive, shape ``(n_steps,)``."""
+    if int(n_steps) < 2:
+        raise InputDataError(f"n_steps must be >= 2, got {n_steps}")
+    return np.linspace(0.0, 1.0, int(n_steps))
+
+
+def basis(phase: np.ndarray, n_basis: int) -> np.ndarray:
+    """Normalised Gaussian RBFs equally spaced in phase.
+
+    Centres ``c_b = b / (n_basis - 1)`` over ``[0, 1]``, width ``h`` equal to the spacing, each
+    row divided by its sum so that the basis is a partition of unity.
+
+    Args:
+        phase: phases, shape ``(T,)``, nominally in ``[0, 1]`` (values outside extrapolate).
+        n_basis: number of basis functions ``B >= 1``.
+
+    Returns:
+        ``Psi``, shape ``(T, B)``, rows summing to 1.
+    """
+    s = np.array(phase, dtype=np.float64, copy=True).reshape(-1)
+    if not np.all(np.isfinite(s)):
+        raise InputDataError("phase holds NaN or infinite values")
+    B = int(n_basis)
+    if B < 1:
+        raise InputDataError(f"n_basis must be >= 1, got {n_basis}")
+    if B == 1:
+        return np.ones((s.shape[0], 1))
+    centres = np.linspace(0.0, 1.0, B)
+    h = 1.0 / (B - 1)
+    # Log-space normalisation: exp(a - max a) keeps far-out phases from underflowing to 0 / 0.
+    a = -0.5 * ((s[:, None] - centres[None, :]) / h) ** 2
+    a -= a.max(axis=1, keepdims=True)
+    phi = np.exp(a)
+    return phi / phi.sum(axis=1, keepdims=True)
+
+
+def fit_weights(
+    Y: np.ndarray,
+    n_basis: int,
+    ridge: float = DEFAULT_RIDGE,
+    phase: np.ndarray | None = None,
+) -> np.ndarray:
+    """Ridge least-squares weights of Eq. (9) for ``N`` aligned demonstrations, in one solve.
+
+    ``omega = (Psi^T Psi + ridge I)^{-1} Psi^T y`` for every demo and channel at once: the
+    demonstrations share the phase grid, so one ``(B, B)`` system with ``N * d`` right-hand sides.
+
+    Args:
+        Y: aligned trajectories, shape ``(N, T, d)`` (a ``(T, d)`` array is one demo).
+        n_basis: basis functions per channel ``B``.
+        ridge: Tikhonov term ``>= 0``.
+        phase: phase of each of the ``T`` steps, shape ``(T,)``; default ``phase_grid(T)``.
+
+    Returns:
+        ``W``, shape ``(N, d * B)``, dof-major.
+    """
+    Y = np.asarray(Y, dtype=np.float64)
+    if Y.ndim == 2:
+        Y = Y[None]
+    if Y.ndim != 3:
+        raise InputDataError(f"Y must be (N, T, d), got shape {Y.shape}")
+    N, T, d = Y.shape
+    if not np.all(np.isfinite(Y)):
+        raise InputDataError("Y holds NaN or infinite values")
+    if ridge < 0 or not np.isfinite(ridge):
+        raise InputDataError(f"ridge must be finite and >= 0, got {ridge}")
+    s = phase_grid(T) if phase is None else np.asarray(phase, dtype=np.float64)
+    if s.shape != (T,):
+        raise InputDataError(f"phase must have shape ({T},), got {s.shape}")
+    Psi = basis(s, n_basis)  # (T, B)
+    B = Psi.shape[1]
+    A = Psi.T @ Psi + ridge * np.eye(B)  # (B, B)
+    rhs = Psi.T @ Y.transpose(1, 0, 2).reshape(T, N * d)  # (B, N * d)
+    omega = np.linalg.solve(A, rhs)  # Eq. (9), (B, N * d)
+    # (B, N, d) -> (N, d, B) -> (N, d * B): dof-major.
+    return np.ascontiguousarray(omega.reshape(B, N, d).transpose(1, 2, 0).reshape(N, d * B))
+
+
+def trajectory(
+    W: np.ndarray,
+    n_basis: int,
+    n_dofs: int,
+    n_steps: int | None = None,
+    phase: np.ndarray | None = None,
+) -> np.ndarray:
+    """The inverse of :func:`fit_weights`: ``y_t = Psi_t^T omega`` (Eq. 9) at any phases.
+
+    Args:
+        W: weights, shape ``(N, d * B)`` or ``(d * B,)`` (treated as ``N = 1``), dof-major.
+        n_basis: ``B``.
+        n_dofs: ``d``.
+        n_steps: number of equally spaced phases from 0 to 1 (default ``DEFAULT_N_PHASE``);
+            ignored when ``phase`` is given. A duration and rate map to
+            ``n_steps = round(duration * rate) + 1``.
+        phase: explicit phases, shape ``(T,)``.
+
+    Returns:
+        Trajectories, shape ``(N, T, d)`` (always three axes, also for a 1-D ``W``).
+    """
+    W = np.asarray(W, dtype=np.float64)
+    if W.ndim == 1:
+        W = W[None]
+    B, d = int(n_basis), int(n_dofs)
+    if W.ndim != 2 or W.shape[1] != d * B:
+        raise InputDataError(f"W must be (N, {d * B}) for {d} dofs x {B} basis, got {W.shape}")
+    if phase is None:
+        s = phase_grid(DEFAULT_N_PHASE if n_steps is None else n_steps)
+    else:
+        s = np.asarray(phase, dtype=np.float64).reshape(-1)
+    Psi = basis(s, B)  # (T, B)
+    omega = W.reshape(W.shape[0], d, B)  # (N, d, B)
+    return np.einsum("tb,ndb->ntd", Psi, omega)
+
+
+def reconstruction_rmse(
+    Y: np.ndarray, W: np.ndarray, n_basis: int, phase: np.ndarray | None = None
+) -> np.ndarray:
+    """Root-mean-square error of the fit per demonstration, over steps and channels, ``(N,)``."""
+    Y = np.asarray(Y, dtype=np.float64)
+    if Y.ndim == 2:
+        Y = Y[None]
+    N, T, d = Y.shape
+    s = phase_grid(T) if phase is None else phase
+    Y_hat = trajectory(W, n_basis, d, phase=s)
+    return np.sqrt(np.mean((Y_hat - Y) ** 2, axis=(1, 2)))
