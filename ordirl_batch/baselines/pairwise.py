@@ -1,0 +1,61 @@
+"""BoTorch's ``PairwiseGP`` as a maintained preference-learning peer (Sec. IV-D).
+
+Fitted on the same pairs as T-REX (all pairs of different tiers, equal tiers left out), with the
+ordinal GP's kernel family (Matern 3/2, ARD) inside BoTorch's required ``ScaleKernel``, the
+Bradley-Terry (logit) pair likelihood of Eq. (11), inputs normalised to the unit cube, and
+hyperparameters fitted by BoTorch's Laplace evidence (``fit_gpytorch_mll``). Like T-REX, its
+utility has no fixed scale or offset.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from botorch.fit import fit_gpytorch_mll
+from botorch.models.likelihoods.pairwise import PairwiseLogitLikelihood
+from botorch.models.pairwise_gp import PairwiseGP, PairwiseLaplaceMarginalLogLikelihood
+from botorch.models.transforms.input import Normalize
+from gpytorch.kernels import MaternKernel, ScaleKernel
+from gpytorch.priors import GammaPrior
+
+from ordirl_batch.baselines import check_xy, preference_pairs
+from ordirl_batch.errors import InputDataError
+
+
+class PairwisePeer:
+    """``fit(X (n, d), y (n,))`` / ``predict(X (m, d)) -> (mean (m,), var (m,))``."""
+
+    def __init__(self, seed: int = 0):
+        self.seed = int(seed)
+
+    def fit(self, X: np.ndarray, y: np.ndarray) -> PairwisePeer:
+        X, y = check_xy(X, y)
+        pairs = preference_pairs(y)
+        torch.manual_seed(self.seed)
+        Xt = torch.as_tensor(X)
+        # BoTorch's convention: comparisons[k] = (winner, loser).
+        comp = torch.as_tensor(pairs[:, ::-1].copy())
+        lo, hi = Xt.min(0).values, Xt.max(0).values
+        bounds = torch.stack([lo, torch.where(hi > lo, hi, lo + 1.0)])
+        kernel = ScaleKernel(
+            MaternKernel(nu=1.5, ard_num_dims=X.shape[1],
+                         lengthscale_prior=GammaPrior(2.4, 2.7)),  # BoTorch's default prior
+        ).to(torch.float64)
+        self.model_ = PairwiseGP(Xt, comp, likelihood=PairwiseLogitLikelihood(),
+                                 covar_module=kernel,
+                                 input_transform=Normalize(X.shape[1], bounds=bounds))
+        mll = PairwiseLaplaceMarginalLogLikelihood(self.model_.likelihood, self.model_)
+        fit_gpytorch_mll(mll)
+        self.model_.eval()
+        self.d_ = X.shape[1]
+        return self
+
+    def predict(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        if not hasattr(self, "model_"):
+            raise InputDataError("PairwisePeer: call fit before predict")
+        X = np.asarray(X, dtype=np.float64)
+        if X.ndim != 2 or X.shape[1] != self.d_:
+            raise InputDataError(f"X: expected shape (m, {self.d_}), got {X.shape}")
+        with torch.no_grad():
+            post = self.model_.posterior(torch.as_tensor(X))
+            return post.mean[..., 0].numpy().copy(), post.variance[..., 0].numpy().copy()
