@@ -1,0 +1,138 @@
+"""Shared helpers of the paper benchmarks (``paper_iv_*.py``): arguments, statistics, tables,
+results files and figures. Each script runs as ``.venv/bin/python benchmarks/paper_iv_x.py`` and
+is importable (``benchmarks.paper_iv_x.main(argv)``) for the smoke tests."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+RESULTS_DIR = Path(__file__).resolve().parent / "results"
+
+
+def parse_args(description: str, default_seeds: int, argv: Sequence[str] | None = None,
+               extra: dict[str, dict[str, Any]] | None = None) -> argparse.Namespace:
+    """``--seeds N`` (seeds 0..N-1), ``--quick`` (tiny budget for smoke runs), ``--out DIR``
+    (default ``benchmarks/results``), ``--no-plots``; ``extra`` maps more flags to kwargs."""
+    p = argparse.ArgumentParser(description=description)
+    p.add_argument("--seeds", type=int, default=default_seeds,
+                   help=f"number of seeds (0..N-1), default {default_seeds}")
+    p.add_argument("--quick", action="store_true", help="tiny budget (smoke test)")
+    p.add_argument("--out", type=Path, default=RESULTS_DIR, help="results folder")
+    p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    for flag, kwargs in (extra or {}).items():
+        p.add_argument(flag, **kwargs)
+    args = p.parse_args(argv)
+    if args.seeds < 1:
+        p.error(f"--seeds must be >= 1, got {args.seeds}")
+    return args
+
+
+def setup_numerics() -> None:
+    """One torch thread (the machine is shared), float64 by default for the GP code."""
+    import torch
+
+    torch.set_num_threads(1)
+    torch.set_default_dtype(torch.float64)
+
+
+def mean_ci95(values: Sequence[float]) -> tuple[float, float]:
+    """Mean and the half-width of its 95% t-interval (0 for a single value)."""
+    from scipy.stats import t
+
+    v = np.asarray(values, dtype=np.float64)
+    if v.size < 2:
+        return float(v.mean()), 0.0
+    return float(v.mean()), float(t.ppf(0.975, v.size - 1) * v.std(ddof=1) / np.sqrt(v.size))
+
+
+def rmse(pred: np.ndarray, true: np.ndarray) -> float:
+    return float(np.sqrt(np.mean((np.asarray(pred) - np.asarray(true)) ** 2)))
+
+
+def affine_fit(pred: np.ndarray, true: np.ndarray) -> tuple[float, float]:
+    """Least-squares ``(a, b)`` of ``a * pred + b ~ true`` (the best affine map)."""
+    A = np.stack([np.asarray(pred, dtype=np.float64), np.ones(len(pred))], axis=1)
+    (a, b), *_ = np.linalg.lstsq(A, np.asarray(true, dtype=np.float64), rcond=None)
+    return float(a), float(b)
+
+
+def affine_rmse(pred: np.ndarray, true: np.ndarray) -> float:
+    """RMSE after the best affine map of ``pred`` onto ``true``."""
+    a, b = affine_fit(pred, true)
+    return rmse(a * np.asarray(pred) + b, true)
+
+
+def fmt(mean: float, half: float | None = None, digits: int = 3) -> str:
+    return f"{mean:.{digits}f}" if half is None else f"{mean:.{digits}f} ± {half:.{digits}f}"
+
+
+def print_table(title: str, header: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
+    """Print a plain fixed-width table and return it."""
+    cells = [[str(c) for c in header]] + [[str(c) for c in r] for r in rows]
+    widths = [max(len(r[i]) for r in cells) for i in range(len(header))]
+    line = lambda r: "  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True))  # noqa: E731
+    text = "\n".join([title, line(cells[0]), "  ".join("-" * w for w in widths),
+                      *[line(r) for r in cells[1:]]])
+    print(text, flush=True)
+    return text
+
+
+def write_results(out_dir: Path, name: str, payload: dict[str, Any]) -> Path:
+    """``out_dir/name.json`` written atomically, with the command line and timing added."""
+    from ordirl_batch.atomic import write_json
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    path = out_dir / f"{name}.json"
+    payload = {"command": " ".join([Path(sys.argv[0]).name, *sys.argv[1:]]),
+               "written_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+               **payload}
+    write_json(path, json.loads(json.dumps(payload, default=_jsonable)))
+    return path
+
+
+def _jsonable(o: Any) -> Any:
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, Path):
+        return str(o)
+    raise TypeError(f"not JSON serialisable: {type(o)}")
+
+
+def figure(n_rows: int = 1, n_cols: int = 1, size: tuple[float, float] = (6.0, 4.0)):
+    """A matplotlib figure on the Agg backend."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt.subplots(n_rows, n_cols, figsize=size, squeeze=False)
+
+
+def save_figure(fig: Any, out_dir: Path, name: str) -> Path:
+    """``out_dir/name.png`` at a small resolution (results are committed)."""
+    import matplotlib.pyplot as plt
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    path = out_dir / f"{name}.png"
+    tmp = out_dir / f".{name}.{os.getpid()}.png"
+    fig.tight_layout()
+    fig.savefig(tmp, dpi=70)
+    plt.close(fig)
+    os.replace(tmp, path)
+    return path
+
+
+def rng_for(*keys: int) -> np.random.Generator:
+    """A generator seeded by a tuple of integers (experiment, seed, ...)."""
+    return np.random.default_rng(np.random.SeedSequence([int(k) for k in keys]))
