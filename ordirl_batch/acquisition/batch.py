@@ -9,6 +9,7 @@ distinct; each pick's Sobol scramble is seeded from ``(seed, s)``, so a batch is
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -45,7 +46,8 @@ class BatchResult:
 
 
 def select_batch(model: RewardPosterior, box: SearchBox, rule: KappaRule, n: int, *,
-                 seed: int = 0, options: UcbOptions | None = None) -> BatchResult:
+                 seed: int = 0, options: UcbOptions | None = None,
+                 on_pick: Callable[[BatchPick], None] | None = None) -> BatchResult:
     """Choose ``n`` points one after another (Algorithm 1, lines 2-8, labels believed).
 
     Args:
@@ -55,6 +57,7 @@ def select_batch(model: RewardPosterior, box: SearchBox, rule: KappaRule, n: int
         n: batch size, at least 1.
         seed: base seed; pick ``s`` uses ``SeedSequence([seed, s])``.
         options: maximiser options (candidates, starts, minimum separation).
+        on_pick: called with each pick as it is made (progress display).
 
     Returns:
         The picks, each inside ``box`` and ``options.min_separation`` apart from the others.
@@ -71,6 +74,8 @@ def select_batch(model: RewardPosterior, box: SearchBox, rule: KappaRule, n: int
         tier = int(np.argmax(model.predict_proba(z)[0]))  # the believer's label
         picks.append(BatchPick(index=s, z=point.z, mu=point.mu, sigma=point.sigma,
                                kappa=point.kappa, ucb=point.ucb, believed_tier=tier))
+        if on_pick is not None:
+            on_pick(picks[-1])
         pending = np.vstack([pending, z])
         if s < n - 1:  # Algorithm 1, lines 6-7, with the believed label
             model = model.condition_on(z, np.array([tier], dtype=np.int64))

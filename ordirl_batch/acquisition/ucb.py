@@ -108,7 +108,7 @@ def _neg_ucb_and_grad(U_flat: np.ndarray, model: RewardPosterior, rule: KappaRul
     total = (mean.reshape(-1) + torch.as_tensor(kappa) * sigma).sum()  # Eq. (4)
     (grad_z,) = torch.autograd.grad(total, Zt)
     grad = grad_z.numpy() + sigma.detach().numpy()[:, None] * dkappa  # d kappa / dz term
-    return -float(total), -(grad * box.span).reshape(-1)
+    return -float(total.detach()), -(grad * box.span).reshape(-1)
 
 
 def _far_enough(U: np.ndarray, avoid_U: np.ndarray, min_sep: float) -> np.ndarray:
