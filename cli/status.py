@@ -1,0 +1,45 @@
+"""``ordirl status``: episodes per tier and per iteration, and the paper's Table II."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.table import Table
+
+from cli.common import handles_errors, out
+
+CampaignDir = Annotated[Path, typer.Option("--campaign", help="Campaign directory.")]
+AsJson = Annotated[bool, typer.Option("--json", help="Print the status as JSON.")]
+
+
+def _pm(mean: float | None, std: float | None) -> str:
+    return "-" if mean is None else f"{mean:.2f} ± {std:.2f}"
+
+
+@handles_errors
+def status_command(campaign: CampaignDir = Path("campaign"), as_json: AsJson = False) -> None:
+    """Episodes per tier and per iteration; mean tier ± std per iteration (Table II)."""
+    from ordirl_batch.status import campaign_status
+
+    report = campaign_status(campaign)
+    if as_json:
+        print(json.dumps(report.to_json(), indent=2))
+        return
+    out.print(f"{report.campaign}: {report.n_episodes} episodes, {report.n_labelled} labelled, "
+              f"{report.manifest_iteration} proposal batches, "
+              f"model {'fitted' if report.model_fitted else 'not fitted'}")
+    table = Table("iteration", "episodes", *report.tiers, "unlabelled", "mean tier ± std")
+    for it in report.iterations:
+        table.add_row(str(it.iteration), str(it.n_episodes),
+                      *(str(it.per_tier[t]) for t in report.tiers),
+                      str(it.n_episodes - it.n_labelled), _pm(it.mean_tier, it.std_tier))
+    table.add_row("all", str(report.n_episodes), *(str(report.per_tier[t]) for t in report.tiers),
+                  str(report.n_episodes - report.n_labelled), "")
+    out.print(table)
+    for b in report.batches:
+        if b.n_labelled < b.n_proposals:
+            out.print(f"batch {b.iteration}: {b.n_ingested}/{b.n_proposals} ingested, "
+                      f"{b.n_labelled} labelled")

@@ -1,0 +1,1 @@
+"""The propose stage: batch UCB picks -> decoded trajectories -> proposal MCAPs + manifest."""

@@ -1,0 +1,100 @@
+"""``ProposeConfig`` and ``ProposeReport``: the records of ``ordirl propose``."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ordirl_batch.acquisition.box import DEFAULT_MARGIN
+from ordirl_batch.acquisition.ucb import UcbOptions
+from ordirl_batch.constants import DEFAULT_BATCH_SIZE, EXPLOIT_KAPPA
+from ordirl_batch.errors import InputDataError
+
+# Eq. (8)'s interval width as a share of the search box span; the paper asks for (0, 0.5).
+# benchmarks/propose.py (lambda sweep on the Sec. IV-A toy task) is where this value comes from.
+DEFAULT_LAMBDA = 0.2
+MODES = ("exploit", "explore")
+
+
+@dataclass(frozen=True)
+class ProposeConfig:
+    """Options of one ``propose`` run.
+
+    Attributes:
+        mode: ``"exploit"`` (kappa = 2, or ``kappa``) or ``"explore"`` (Eq. 8).
+        kappa: a fixed kappa (``--kappa K``); not allowed with ``mode="explore"``.
+        lambda_: Eq. (8) interval width, share of the box span, in ``(0, 1]``.
+        n: batch size (Sec. IV-C: 5).
+        seed: seeds the maximiser (same seed, same batch).
+        urdf: a URDF whose joint limits replace the data's recorded range.
+        margin: search box margin, share of the data's latent span per side.
+        ucb: maximiser options.
+        progress: show a progress bar on stderr.
+    """
+
+    mode: str = "exploit"
+    kappa: float | None = None
+    lambda_: float = DEFAULT_LAMBDA
+    n: int = DEFAULT_BATCH_SIZE
+    seed: int = 0
+    urdf: Path | None = None
+    margin: float = DEFAULT_MARGIN
+    ucb: UcbOptions = field(default_factory=UcbOptions)
+    progress: bool = True
+
+    def __post_init__(self) -> None:
+        if self.mode not in MODES:
+            raise InputDataError(f"mode must be one of {MODES}, got {self.mode!r}")
+        if self.kappa is not None:
+            if self.mode == "explore":
+                raise InputDataError("--kappa sets a fixed kappa; it cannot be combined with "
+                                     "--mode explore (the variable kappa of Eq. 8)")
+            if not (np.isfinite(self.kappa) and self.kappa >= 0):
+                raise InputDataError(f"kappa must be a finite number >= 0, got {self.kappa}")
+        if not (np.isfinite(self.lambda_) and 0 < self.lambda_ <= 1):
+            raise InputDataError(f"lambda must be in (0, 1], got {self.lambda_}")
+        if not 1 <= self.n <= 99:
+            raise InputDataError(f"n (batch size) must be in 1..99, got {self.n}")
+        if not 0 <= self.margin < 1:
+            raise InputDataError(f"margin must be in [0, 1), got {self.margin}")
+        if self.urdf is not None:
+            object.__setattr__(self, "urdf", Path(self.urdf))
+            if not self.urdf.is_file():
+                raise InputDataError("URDF file not found", self.urdf)
+
+    @property
+    def fixed_kappa(self) -> float | None:
+        """The constant kappa, or None for Eq. (8)."""
+        if self.mode == "explore":
+            return None
+        return EXPLOIT_KAPPA if self.kappa is None else float(self.kappa)
+
+
+@dataclass(frozen=True)
+class ProposalSummary:
+    """One written proposal, as reported."""
+
+    episode_id: str
+    path: Path
+    z: tuple[float, ...]
+    mu: float
+    sigma: float
+    kappa: float
+    ucb: float
+    believed_tier: str
+    clipped: bool
+
+
+@dataclass(frozen=True)
+class ProposeReport:
+    """What ``propose`` wrote: the iteration, its folder, the proposals, and timings."""
+
+    iteration: int
+    directory: Path
+    mode: str
+    proposals: tuple[ProposalSummary, ...]
+    limits_source: str
+    elapsed_s: float
+    labels_template: Path

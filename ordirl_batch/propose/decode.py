@@ -1,0 +1,66 @@
+"""From latent points to executable trajectories: ``z -> weights`` (the GPLVM decoder, the
+posterior mean) ``-> trajectory`` (ProMP, Eq. 9) at the demonstrations' rate and median duration,
+clipped to the joint limits."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import polars as pl
+
+from ordirl_batch import promp
+from ordirl_batch.errors import CampaignError
+from ordirl_batch.propose.limits import JointLimits
+
+
+@dataclass(frozen=True)
+class Timing:
+    """Sample rate (Hz) and duration (s) of the proposals; ``n_steps = round(D R) + 1``."""
+
+    rate_hz: float
+    duration_s: float
+
+    @property
+    def n_steps(self) -> int:
+        return int(round(self.duration_s * self.rate_hz)) + 1
+
+    def t_ns(self) -> np.ndarray:
+        """Message times, ``(n_steps,)`` int64 nanoseconds from 0."""
+        return np.round(np.arange(self.n_steps) * (1e9 / self.rate_hz)).astype(np.int64)
+
+
+def timing_from_dataset(df: pl.DataFrame) -> Timing:
+    """Median rate ``(n_samples - 1) / duration_s`` and median duration of the episodes
+    (complete ones; all of them if every episode is partial)."""
+    rows = df.filter(~pl.col("partial")) if df.filter(~pl.col("partial")).height else df
+    rows = rows.filter((pl.col("duration_s") > 0) & (pl.col("n_samples") > 1))
+    if rows.height == 0:
+        raise CampaignError("no episode with a positive duration to take the proposals' rate from")
+    dur = rows["duration_s"].to_numpy().astype(np.float64)
+    rate = (rows["n_samples"].to_numpy().astype(np.float64) - 1.0) / dur
+    return Timing(rate_hz=float(np.median(rate)), duration_s=float(np.median(dur)))
+
+
+@dataclass(frozen=True)
+class Decoded:
+    """Decoded proposals: ``W (n, D)`` weights, ``Y (n, T, d)`` clipped trajectories,
+    ``clipped (n, d)`` which channels were clipped."""
+
+    W: np.ndarray
+    Y: np.ndarray
+    clipped: np.ndarray
+
+
+def decode_latent(Z: np.ndarray, decode: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]],
+                  n_basis: int, n_dofs: int, timing: Timing,
+                  limits: JointLimits | None) -> Decoded:
+    """``Z (n, q)`` -> weights (decoder mean) -> trajectories ``(n, T, d)`` -> clipped."""
+    W, _ = decode(np.asarray(Z, dtype=np.float64))
+    W = np.asarray(W, dtype=np.float64)
+    Y = promp.trajectory(W, n_basis, n_dofs, n_steps=timing.n_steps)  # Eq. (9)
+    if limits is None:
+        return Decoded(W, Y, np.zeros((Y.shape[0], n_dofs), dtype=bool))
+    Y, clipped = limits.clip(Y)
+    return Decoded(W, Y, clipped)

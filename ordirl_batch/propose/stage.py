@@ -1,0 +1,133 @@
+"""``propose(campaign_dir, config)``: the batch of UCB picks, decoded and written as MCAP.
+
+Reads the campaign (manifest, dataset) and the fitted model (``load_model``), picks ``n`` latent
+points (``acquisition.batch``), decodes them to trajectories at the demos' rate and median
+duration, clips them to the joint limits, writes ``proposals/iter_XXX/`` complete or not at all,
+and only then bumps ``manifest.iteration``.
+"""
+
+from __future__ import annotations
+
+import time
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ordirl_batch.acquisition.batch import BatchPick, select_batch
+from ordirl_batch.acquisition.box import SearchBox
+from ordirl_batch.acquisition.kappa import FixedKappa, KappaRule, VariableKappa
+from ordirl_batch.campaign import Campaign
+from ordirl_batch.errors import CampaignError
+from ordirl_batch.propose import limits as joint_limits
+from ordirl_batch.propose.config import ProposalSummary, ProposeConfig, ProposeReport
+from ordirl_batch.propose.decode import decode_latent, timing_from_dataset
+from ordirl_batch.propose.export import check_writable, next_iteration, write_iteration
+from ordirl_batch.propose.record import ProposalRecord, episode_id
+
+
+def _kappa_rule(config: ProposeConfig, Z_labelled: np.ndarray, box: SearchBox) -> KappaRule:
+    if config.fixed_kappa is not None:
+        return FixedKappa(config.fixed_kappa)
+    # Eq. (8): the density counts the labelled samples (the Data of Algorithm 1).
+    return VariableKappa(Z_labelled, box, config.lambda_)
+
+
+def _finite_or_none(v: np.ndarray) -> list[float | None]:
+    return [float(x) if np.isfinite(x) else None for x in v]
+
+
+def propose(campaign_dir: str | Path, config: ProposeConfig | None = None) -> ProposeReport:
+    """Write the next proposal batch of the campaign; see the module docstring."""
+    from ordirl_batch.model.stage import load_model  # torch only when proposing
+
+    config = config or ProposeConfig()
+    t0 = time.perf_counter()
+    campaign = Campaign(campaign_dir)
+    manifest = campaign.read_manifest()
+    check_writable(campaign, manifest)
+    df = campaign.read_dataset(manifest)
+    fitted = load_model(campaign.root)
+    ids = df["episode_id"].to_list()
+    if list(fitted.episode_ids) != ids:
+        raise CampaignError(f"the model was fitted on {len(fitted.episode_ids)} episodes, the "
+                            f"dataset has {len(ids)} (or other ones): run `ordirl fit` first",
+                            campaign.model_dir)
+    Z = np.asarray(fitted.Z, dtype=np.float64)
+    y = np.asarray(fitted.y)
+    box = SearchBox.from_points(Z, config.margin)
+    rule = _kappa_rule(config, Z[y >= 0], box)
+    limits = (joint_limits.from_urdf(config.urdf, manifest.channels) if config.urdf
+              else joint_limits.from_dataset(df))
+    timing = timing_from_dataset(df)
+    iteration = next_iteration(campaign, manifest)
+    new_ids = [episode_id(iteration, i) for i in range(config.n)]
+    clash = sorted(set(new_ids) & set(ids))
+    if clash:
+        raise CampaignError(f"episode ids {clash} are already in the dataset",
+                            campaign.dataset_path)
+
+    batch = _select(fitted.reward, box, rule, config)
+    decoded = decode_latent(batch.Z, fitted.decode, manifest.n_basis, manifest.n_dofs, timing,
+                            limits)
+    mode = config.mode
+    records, summaries, entries = [], [], []
+    folder = campaign.iteration_dir(iteration)
+    for p, eid, clipped in zip(batch.picks, new_ids, decoded.clipped, strict=True):
+        channels = [c for c, flag in zip(manifest.channels, clipped, strict=True) if flag]
+        tier_name = manifest.tiers[p.believed_tier]
+        records.append(ProposalRecord(
+            episode_id=eid, iteration=iteration, index=p.index, z=tuple(p.z.tolist()), mu=p.mu,
+            sigma=p.sigma, kappa=p.kappa, ucb=p.ucb, model_hash=fitted.model_hash, mode=mode,
+            clipped=bool(clipped.any()), believed_tier=p.believed_tier,
+            lambda_=config.lambda_ if config.fixed_kappa is None else None, seed=config.seed,
+            clipped_channels=tuple(channels), limits=limits.source))
+        entries.append({"episode_id": eid, "file": f"{eid}.mcap", "index": p.index,
+                        "z": p.z.tolist(), "mu": p.mu, "sigma": p.sigma, "kappa": p.kappa,
+                        "ucb": p.ucb, "believed_tier": tier_name,
+                        "clipped": bool(clipped.any()), "clipped_channels": channels})
+        summaries.append(ProposalSummary(eid, folder / f"{eid}.mcap", tuple(p.z.tolist()), p.mu,
+                                         p.sigma, p.kappa, p.ucb, tier_name, bool(clipped.any())))
+    batch_manifest: dict[str, Any] = {
+        "format_version": 1, "iteration": iteration,
+        "created_utc": datetime.now(UTC).isoformat(timespec="seconds"),
+        "mode": mode, "kappa": config.fixed_kappa,
+        "lambda": config.lambda_ if config.fixed_kappa is None else None,
+        "n": config.n, "seed": config.seed, "model_hash": fitted.model_hash,
+        "latent_dim": int(Z.shape[1]),
+        "search_box": box.to_dict() | {"margin": config.margin},
+        "timing": {"rate_hz": timing.rate_hz, "duration_s": timing.duration_s,
+                   "n_steps": timing.n_steps},
+        "limits": {"source": limits.source,
+                   "urdf": None if config.urdf is None else str(config.urdf),
+                   "lower": _finite_or_none(limits.lower),
+                   "upper": _finite_or_none(limits.upper)},
+        "topic": manifest.topic, "schema_name": manifest.schema_name,
+        "channels": list(manifest.channels), "tiers": list(manifest.tiers),
+        "proposals": entries,
+    }
+    write_iteration(campaign, manifest, iteration, timing.t_ns(), decoded.Y, records,
+                    batch_manifest)
+    # The folder is complete: only now does the campaign count the iteration.
+    campaign.write_manifest(campaign.read_manifest().replace(iteration=iteration))
+    return ProposeReport(iteration=iteration, directory=folder, mode=mode,
+                         proposals=tuple(summaries), limits_source=limits.source,
+                         elapsed_s=time.perf_counter() - t0,
+                         labels_template=folder / "labels_template.csv")
+
+
+def _select(model: Any, box: SearchBox, rule: KappaRule, config: ProposeConfig):
+    if not config.progress:
+        return select_batch(model, box, rule, config.n, seed=config.seed, options=config.ucb)
+    from rich.console import Console
+    from rich.progress import Progress
+
+    with Progress(console=Console(stderr=True), transient=True) as bar:
+        task = bar.add_task("choosing proposals", total=config.n)
+
+        def on_pick(_: BatchPick) -> None:
+            bar.advance(task)
+
+        return select_batch(model, box, rule, config.n, seed=config.seed, options=config.ucb,
+                            on_pick=on_pick)

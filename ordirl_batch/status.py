@@ -1,0 +1,109 @@
+"""``status``: episodes per tier and per iteration, and the paper's Table II (mean tier +- std
+of each iteration's labelled episodes; iteration 0 is the demonstrations)."""
+
+from __future__ import annotations
+
+import json
+import re
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ordirl_batch.campaign import Campaign, tier_index
+from ordirl_batch.constants import MANIFEST_FILE
+
+
+@dataclass(frozen=True)
+class IterationStatus:
+    """One iteration: episode count, labelled count, count per tier name, and Table II's
+    ``mean_tier +- std_tier`` (population std, ddof = 0, as Table II's 1.20 +- 0.40 for five
+    labels; None without labels)."""
+
+    iteration: int
+    n_episodes: int
+    n_labelled: int
+    per_tier: dict[str, int]
+    mean_tier: float | None
+    std_tier: float | None
+
+
+@dataclass(frozen=True)
+class BatchStatus:
+    """A written proposal batch: its files, and how many came back (ingested, labelled)."""
+
+    iteration: int
+    n_proposals: int
+    n_ingested: int
+    n_labelled: int
+
+
+@dataclass(frozen=True)
+class StatusReport:
+    campaign: str
+    tiers: tuple[str, ...]
+    manifest_iteration: int
+    n_episodes: int
+    n_labelled: int
+    per_tier: dict[str, int]
+    iterations: tuple[IterationStatus, ...]
+    batches: tuple[BatchStatus, ...]
+    model_fitted: bool
+
+    def to_json(self) -> dict[str, Any]:
+        out = asdict(self)
+        out["tiers"] = list(self.tiers)
+        return out
+
+
+_ITER_RE = re.compile(r"^iter_(\d{3,})$")
+
+
+def table_ii(tiers: np.ndarray) -> tuple[float | None, float | None]:
+    """Mean and population std of tier indices ``(n,)``; ``(None, None)`` when empty."""
+    if tiers.size == 0:
+        return None, None
+    return float(np.mean(tiers)), float(np.std(tiers))
+
+
+def campaign_status(campaign_dir: str | Path) -> StatusReport:
+    """Read the campaign (manifest, dataset, proposal folders) and summarise it."""
+    campaign = Campaign(campaign_dir)
+    manifest = campaign.read_manifest()
+    df = campaign.read_dataset(manifest)
+    idx = np.asarray(tier_index(df), dtype=np.int64)
+    its = np.asarray(df["iteration"].to_list(), dtype=np.int64)
+    names = list(manifest.tiers)
+
+    def counts(mask: np.ndarray) -> dict[str, int]:
+        return {name: int(np.sum(idx[mask] == k)) for k, name in enumerate(names)}
+
+    iterations = []
+    for it in sorted(set(its.tolist())):
+        mask = its == it
+        labelled = idx[mask & (idx >= 0)]
+        mean, std = table_ii(labelled.astype(np.float64))
+        iterations.append(IterationStatus(int(it), int(mask.sum()), int(labelled.size),
+                                          counts(mask), mean, std))
+    batches = []
+    ids = df["episode_id"].to_list()
+    labelled_ids = {e for e, k in zip(ids, idx.tolist(), strict=True) if k >= 0}
+    if campaign.proposals_dir.is_dir():
+        for folder in sorted(campaign.proposals_dir.iterdir()):
+            m = _ITER_RE.match(folder.name)
+            if not (m and (folder / MANIFEST_FILE).is_file()):
+                continue
+            try:
+                entries = json.loads((folder / MANIFEST_FILE).read_text())["proposals"]
+                pids = [str(e["episode_id"]) for e in entries]
+            except (OSError, ValueError, KeyError, TypeError):
+                continue
+            batches.append(BatchStatus(int(m.group(1)), len(pids),
+                                       sum(p in set(ids) for p in pids),
+                                       sum(p in labelled_ids for p in pids)))
+    return StatusReport(
+        campaign=str(campaign.root), tiers=tuple(names), manifest_iteration=manifest.iteration,
+        n_episodes=df.height, n_labelled=int(np.sum(idx >= 0)),
+        per_tier=counts(np.ones(df.height, dtype=bool)), iterations=tuple(iterations),
+        batches=tuple(batches), model_fitted=campaign.model_dir.is_dir())
