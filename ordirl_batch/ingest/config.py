@@ -1,0 +1,110 @@
+"""The options of ``ordirl ingest`` and its report (frozen records that check themselves)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from ordirl_batch.errors import InputDataError
+from ordirl_batch.ingest.align import DEFAULT_REL_THRESHOLD
+from ordirl_batch.ingest.episode import DEFAULT_MIN_SAMPLES
+from ordirl_batch.promp import DEFAULT_RIDGE
+
+ALIGN_METHODS = ("phase", "dtw")
+
+
+@dataclass(frozen=True)
+class IngestConfig:
+    """Options of one ingest run.
+
+    ``None`` for ``tiers``/``n_tiers``/``n_basis``/``n_phase``/``align``/``topic`` means "the
+    campaign's value" for an existing campaign, and the default (``n_tiers=3`` -> tiers
+    ``"0","1","2"``; 12 basis; 100 phase points; ``phase``; topic found by schema name) for a new
+    one. An explicit value that differs from an existing campaign's is an error.
+
+    Attributes:
+        tiers: tier names, worst to best (exclusive with ``n_tiers``).
+        n_tiers: ``C`` integer tiers ``0..C-1``.
+        n_basis: ProMP basis functions per channel (Eq. 9).
+        n_phase: phase grid points of the fit.
+        align: ``"phase"`` (linear time normalisation) or ``"dtw"``.
+        topic: MCAP topic to read.
+        ridge: Tikhonov term of the ridge fit.
+        rel_threshold: still = speed below this fraction of the peak speed (trimming).
+        min_samples: fewest samples of motion; fewest messages a truncated file must keep.
+        dtw_window: Sakoe-Chiba band of the DTW, as a fraction of ``n_phase``.
+        workers: processes reading files (1 = in this process).
+        progress: show a rich progress bar on stderr.
+    """
+
+    tiers: tuple[str, ...] | None = None
+    n_tiers: int | None = None
+    n_basis: int | None = None
+    n_phase: int | None = None
+    align: str | None = None
+    topic: str | None = None
+    ridge: float = DEFAULT_RIDGE
+    rel_threshold: float = DEFAULT_REL_THRESHOLD
+    min_samples: int = DEFAULT_MIN_SAMPLES
+    dtw_window: float = 0.1
+    workers: int = 2
+    progress: bool = True
+
+    def __post_init__(self) -> None:
+        if self.tiers is not None:
+            tiers = tuple(str(t).strip() for t in self.tiers)
+            object.__setattr__(self, "tiers", tiers)
+            if self.n_tiers is not None:
+                raise InputDataError("give either --tiers or --n-tiers, not both")
+            if len(tiers) < 2 or len(set(tiers)) != len(tiers) or not all(tiers):
+                raise InputDataError(f"--tiers needs >= 2 distinct non-empty names, got "
+                                     f"{','.join(tiers)!r}")
+        if self.n_tiers is not None and self.n_tiers < 2:
+            raise InputDataError(f"--n-tiers must be >= 2, got {self.n_tiers}")
+        if self.n_basis is not None and self.n_basis < 1:
+            raise InputDataError(f"--n-basis must be >= 1, got {self.n_basis}")
+        if self.n_phase is not None and self.n_phase < 2:
+            raise InputDataError(f"n_phase must be >= 2, got {self.n_phase}")
+        if self.align is not None and self.align not in ALIGN_METHODS:
+            raise InputDataError(f"--align must be one of {', '.join(ALIGN_METHODS)}, "
+                                 f"got {self.align!r}")
+        if self.ridge < 0:
+            raise InputDataError(f"ridge must be >= 0, got {self.ridge}")
+        if not 0 < self.dtw_window <= 1:
+            raise InputDataError(f"dtw_window must be in (0, 1], got {self.dtw_window}")
+        if self.workers < 1:
+            raise InputDataError(f"workers must be >= 1, got {self.workers}")
+
+    def requested_tiers(self) -> tuple[str, ...] | None:
+        if self.tiers is not None:
+            return self.tiers
+        if self.n_tiers is not None:
+            return tuple(str(i) for i in range(self.n_tiers))
+        return None
+
+
+@dataclass(frozen=True)
+class IngestReport:
+    """What an ingest run did (the CLI prints it).
+
+    Attributes:
+        label_updates: ``(episode_id, old tier, new tier)`` of existing rows whose tier changed.
+        per_tier: tier name -> number of episodes in the campaign.
+        worst_rmse: ``(episode_id, recon_rmse)`` of the worst fit in the campaign.
+        written: False when nothing changed (the campaign files were not rewritten).
+    """
+
+    campaign_dir: Path
+    n_files: int
+    n_new: int
+    n_unchanged: int
+    n_episodes: int
+    per_tier: dict[str, int]
+    n_unlabelled: int
+    n_partial: int
+    worst_rmse: tuple[str, float] | None
+    topic: str
+    topic_note: str | None = None
+    label_updates: tuple[tuple[str, str | None, str | None], ...] = ()
+    warnings: tuple[str, ...] = field(default_factory=tuple)
+    written: bool = True

@@ -1,0 +1,386 @@
+"""Read one demonstration out of an MCAP file.
+
+Topic discovery by schema name, ROS 2 ``sensor_msgs/msg/JointState`` (CDR, decoded by
+mcap-ros2-support), Foxglove JSON ``foxglove.JointStates`` and ``foxglove.PoseInFrame`` (quaternion
+signs made continuous), metadata records, chunk CRCs validated, and truncated files recovered
+with the non-seeking reader (the seeking one needs the footer).
+"""
+
+from __future__ import annotations
+
+import io
+import json
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from mcap.reader import NonSeekingReader, SeekingReader
+from mcap.records import Channel, Message, Schema
+from mcap.stream_reader import CRCValidationError
+from mcap_ros2.decoder import DecoderFactory
+
+from ordirl_batch.constants import (
+    CDR_ENCODING,
+    FOXGLOVE_JOINT_STATES_SCHEMA,
+    FOXGLOVE_POSE_SCHEMA,
+    JOINT_STATE_SCHEMA,
+    JSON_ENCODING,
+    POSE_CHANNELS,
+)
+from ordirl_batch.errors import McapInputError
+
+MCAP_MAGIC = b"\x89MCAP0\r\n"
+JOINT_SCHEMAS = (JOINT_STATE_SCHEMA, FOXGLOVE_JOINT_STATES_SCHEMA)  # the preferred kind
+SUPPORTED_SCHEMAS = (*JOINT_SCHEMAS, FOXGLOVE_POSE_SCHEMA)
+
+
+@dataclass(frozen=True)
+class TopicInfo:
+    """One channel of a file: topic, schema, message encoding, message count (None: unknown)."""
+
+    topic: str
+    schema_name: str
+    message_encoding: str
+    n_messages: int | None = None
+
+    def describe(self) -> str:
+        return f"{self.topic} ({self.schema_name or 'no schema'})"
+
+
+@dataclass(frozen=True)
+class RawEpisode:
+    """The recorded signal of one file, before trimming and alignment.
+
+    Attributes:
+        path: the file read.
+        topic, schema_name: the channel read.
+        channels: channel names in column order (joint names, or ``POSE_CHANNELS``).
+        t: sample times in seconds from the first sample, shape ``(T,)``, strictly increasing.
+        positions: shape ``(T, d)``, float64, finite.
+        metadata: MCAP metadata records, name -> string map.
+        partial: True when the file was truncated and only the surviving messages were read.
+        topic_note: how the topic was chosen (None when given by the caller).
+    """
+
+    path: Path
+    topic: str
+    schema_name: str
+    channels: tuple[str, ...]
+    t: np.ndarray
+    positions: np.ndarray
+    metadata: dict[str, dict[str, str]] = field(default_factory=dict)
+    partial: bool = False
+    topic_note: str | None = None
+
+    @property
+    def n_samples(self) -> int:
+        return int(self.t.shape[0])
+
+
+def choose_topic(
+    topics: Sequence[TopicInfo], topic: str | None, path: Path
+) -> tuple[TopicInfo, str | None]:
+    """Pick the channel to read: ``topic`` if given, else by schema name (JointState preferred).
+
+    Returns the channel and a note saying what was chosen (None when ``topic`` was given).
+    """
+    found = ", ".join(t.describe() for t in topics) or "none"
+    if topic is not None:
+        match = [t for t in topics if t.topic == topic]
+        if not match:
+            raise McapInputError(f"topic {topic!r} not in file; topics found: {found}", path)
+        if match[0].schema_name not in SUPPORTED_SCHEMAS:
+            raise McapInputError(f"topic {topic!r} has schema {match[0].schema_name!r}; supported: "
+                                 f"{', '.join(SUPPORTED_SCHEMAS)}", path)
+        return match[0], None
+    joints = [t for t in topics if t.schema_name in JOINT_SCHEMAS]
+    poses = [t for t in topics if t.schema_name == FOXGLOVE_POSE_SCHEMA]
+    preferred = joints or poses
+    if not preferred:
+        raise McapInputError(f"no joint-state or pose topic; topics found: {found}", path)
+    if len(preferred) > 1:
+        listed = ", ".join(t.describe() for t in preferred)
+        raise McapInputError(f"several candidate topics: {listed}; choose one with --topic", path)
+    chosen = preferred[0]
+    note = f"read {chosen.describe()}"
+    if joints and poses:
+        note += f", not the pose topic {', '.join(p.topic for p in poses)}"
+    return chosen, note
+
+
+def list_topics(path: str | Path) -> list[TopicInfo]:
+    """The channels of a complete MCAP file (from its summary)."""
+    path = Path(path)
+    data = _read_bytes(path)
+    try:
+        reader = SeekingReader(io.BytesIO(data))
+        summary = reader.get_summary()
+    except Exception as e:  # noqa: BLE001 - the mcap reader raises struct.error and others
+        raise McapInputError(f"cannot read the MCAP summary ({_why(e)})", path) from None
+    if summary is None:
+        raise McapInputError("MCAP file has no summary section", path)
+    return _topics_from_summary(summary)
+
+
+def read_episode(path: str | Path, topic: str | None = None) -> RawEpisode:
+    """Read the joint-state (or pose) signal and the metadata records of one MCAP file.
+
+    Raises :class:`McapInputError` for an empty file, a file that is not MCAP, a corrupt chunk
+    (CRC mismatch), no usable topic, malformed messages or non-finite positions. A truncated file
+    is read as far as it goes and returned with ``partial=True``.
+    """
+    path = Path(path)
+    data = _read_bytes(path)
+    try:
+        return _read_complete(path, data, topic)
+    except _Truncated:
+        return _read_truncated(path, data, topic)
+
+
+# --- the two ways of reading ----------------------------------------------------------------
+class _Truncated(Exception):
+    """The seeking reader could not find a summary: read the stream linearly instead."""
+
+
+def _read_bytes(path: Path) -> bytes:
+    try:
+        data = path.read_bytes()
+    except OSError as e:
+        raise McapInputError(f"cannot read file ({e.strerror})", path) from None
+    if not data:
+        raise McapInputError("empty file (0 bytes)", path)
+    if not data.startswith(MCAP_MAGIC):
+        raise McapInputError("not an MCAP file (bad magic bytes)", path)
+    return data
+
+
+def _why(e: BaseException) -> str:
+    return f"{type(e).__name__}: {e}" if str(e) else type(e).__name__
+
+
+def _topics_from_summary(summary: Any) -> list[TopicInfo]:
+    counts = summary.statistics.channel_message_counts if summary.statistics else {}
+    out = []
+    for ch in summary.channels.values():
+        schema = summary.schemas.get(ch.schema_id)
+        out.append(TopicInfo(ch.topic, schema.name if schema else "", ch.message_encoding,
+                             counts.get(ch.id)))
+    return sorted(out, key=lambda t: t.topic)
+
+
+def _read_complete(path: Path, data: bytes, topic: str | None) -> RawEpisode:
+    try:
+        reader = SeekingReader(io.BytesIO(data), validate_crcs=True)
+        summary = reader.get_summary()
+    except Exception as e:  # noqa: BLE001 - footer or summary unreadable: truncated
+        raise _Truncated() from e
+    if summary is None or not summary.chunk_indexes:
+        raise _Truncated()
+    chosen, note = choose_topic(_topics_from_summary(summary), topic, path)
+    try:
+        metadata = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
+        items = [(s, c, m) for s, c, m in reader.iter_messages(topics=[chosen.topic],
+                                                             log_time_order=False)]
+    except CRCValidationError as e:
+        raise McapInputError(f"corrupt chunk ({e})", path) from None
+    except Exception as e:  # noqa: BLE001 - zstd/lz4 errors, bad records inside a chunk
+        raise McapInputError(f"corrupt chunk ({_why(e)})", path) from None
+    return _decode(path, chosen, items, metadata, partial=False, note=note)
+
+
+def _read_truncated(path: Path, data: bytes, topic: str | None) -> RawEpisode:
+    by_channel: dict[int, list[tuple[Schema | None, Channel, Message]]] = {}
+    partial = False
+    reader = NonSeekingReader(io.BytesIO(data), validate_crcs=True)
+    try:
+        for item in reader.iter_messages(log_time_order=False):
+            by_channel.setdefault(item[1].id, []).append(item)
+    except CRCValidationError as e:
+        raise McapInputError(f"corrupt chunk ({e})", path) from None
+    except Exception:  # noqa: BLE001 - EndOfFile, RecordLengthLimitExceeded, struct.error...
+        partial = True  # the stream ends inside a record: keep what came before
+    metadata: dict[str, dict[str, str]] = {}
+    try:
+        for m in NonSeekingReader(io.BytesIO(data)).iter_metadata():
+            metadata[m.name] = dict(m.metadata)
+    except Exception:  # noqa: BLE001 - metadata after the cut is lost
+        pass
+    topics = []
+    for items in by_channel.values():
+        schema, ch = items[0][0], items[0][1]
+        topics.append(TopicInfo(ch.topic, schema.name if schema else "", ch.message_encoding,
+                                len(items)))
+    try:
+        chosen, note = choose_topic(sorted(topics, key=lambda t: t.topic), topic, path)
+    except McapInputError as e:
+        if not partial:
+            raise
+        n = sum(len(v) for v in by_channel.values())
+        raise McapInputError(f"truncated MCAP file: too little survives ({n} messages "
+                             f"recovered, {str(e).removeprefix(f'{path}: ')})", path) from None
+    items = next(v for v in by_channel.values() if v[0][1].topic == chosen.topic)
+    return _decode(path, chosen, items, metadata, partial=partial, note=note)
+
+
+# --- decoding -------------------------------------------------------------------------------
+def _decode(path: Path, chosen: TopicInfo, items: list, metadata: dict, *, partial: bool,
+            note: str | None) -> RawEpisode:
+    if not items:
+        raise McapInputError(f"topic {chosen.topic!r} holds no messages", path)
+    if chosen.schema_name == JOINT_STATE_SCHEMA:
+        channels, t_ns, Y = _decode_joint_state(path, items)
+    elif chosen.schema_name == FOXGLOVE_JOINT_STATES_SCHEMA:
+        channels, t_ns, Y = _decode_json_joints(path, items)
+    else:
+        channels, t_ns, Y = _decode_pose(path, items)
+    bad = ~np.isfinite(Y)
+    if bad.any():
+        k, j = np.argwhere(bad)[0]
+        raise McapInputError(f"non-finite position {Y[k, j]} in channel {channels[j]!r} at "
+                             f"message {k} ({int(bad.sum())} values in all)", path)
+    order = np.argsort(t_ns, kind="stable")
+    t_ns, Y = t_ns[order], Y[order]
+    keep = np.concatenate([[True], np.diff(t_ns) > 0])  # drop repeated time stamps
+    t_ns, Y = t_ns[keep], Y[keep]
+    if chosen.schema_name == FOXGLOVE_POSE_SCHEMA:
+        Y = continuous_quaternions(Y)
+    t = (t_ns - t_ns[0]).astype(np.float64) * 1e-9
+    return RawEpisode(path, chosen.topic, chosen.schema_name, channels, t, Y, metadata, partial,
+                      note)
+
+
+def _check_encoding(path: Path, ch: Channel, want: str) -> None:
+    if ch.message_encoding != want:
+        raise McapInputError(f"topic {ch.topic!r} has message encoding {ch.message_encoding!r}, "
+                             f"expected {want!r}", path)
+
+
+def _stamp_or_log_time(stamps: list[int], log_times: list[int]) -> np.ndarray:
+    s = np.asarray(stamps, dtype=np.int64)
+    return s if np.any(s != s[0]) else np.asarray(log_times, dtype=np.int64)
+
+
+def _by_name(path: Path, names: Sequence[str], ref: tuple[str, ...], values: Sequence[float],
+             k: int) -> list[float]:
+    """Reorder one message's values into the first message's joint order."""
+    if len(values) != len(names):
+        raise McapInputError(f"message {k}: {len(names)} joint names but {len(values)} positions",
+                             path)
+    if set(names) != set(ref) or len(set(names)) != len(names):
+        raise McapInputError(f"message {k}: joint names {sorted(names)} differ from the first "
+                             f"message's {sorted(ref)}", path)
+    index = {n: i for i, n in enumerate(names)}
+    return [values[index[n]] for n in ref]
+
+
+def _decode_joint_state(path: Path, items: list) -> tuple[tuple[str, ...], np.ndarray, np.ndarray]:
+    schema, ch = items[0][0], items[0][1]
+    _check_encoding(path, ch, CDR_ENCODING)
+    try:
+        decoder = DecoderFactory().decoder_for(ch.message_encoding, schema)
+    except Exception as e:  # noqa: BLE001 - a schema text the ROS 2 parser rejects
+        raise McapInputError(f"cannot parse the {JOINT_STATE_SCHEMA} schema ({_why(e)})",
+                             path) from None
+    if decoder is None:
+        raise McapInputError(f"topic {ch.topic!r}: schema encoding is not ros2msg", path)
+    rows, stamps, log_times = [], [], []
+    ref: tuple[str, ...] | None = None
+    for k, (_, _, m) in enumerate(items):
+        try:
+            msg = decoder(m.data)
+        except Exception as e:  # noqa: BLE001 - CDR that does not match the schema
+            raise McapInputError(f"message {k} on {ch.topic!r} is not valid CDR ({_why(e)})",
+                                 path) from None
+        names, pos = msg.name, msg.position
+        if ref is None:
+            ref = tuple(names)
+            if not ref or len(set(ref)) != len(ref):
+                raise McapInputError(f"message 0: joint names {list(ref)} empty or repeated", path)
+        if names == list(ref) and len(pos) == len(ref):
+            rows.append(pos)
+        else:
+            rows.append(_by_name(path, names, ref, pos, k))
+        stamps.append(msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec)
+        log_times.append(m.log_time)
+    return ref, _stamp_or_log_time(stamps, log_times), np.asarray(rows, dtype=np.float64)
+
+
+def _json(path: Path, ch: Channel, m: Message, k: int) -> dict:
+    try:
+        obj = json.loads(m.data)
+    except (UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise McapInputError(f"message {k} on {ch.topic!r} is not JSON ({e})", path) from None
+    if not isinstance(obj, dict):
+        raise McapInputError(f"message {k} on {ch.topic!r} is not a JSON object", path)
+    return obj
+
+
+def _json_stamp(obj: dict) -> int:
+    ts = obj.get("timestamp") or {}
+    return int(ts.get("sec", 0)) * 1_000_000_000 + int(ts.get("nsec", 0))
+
+
+def _decode_json_joints(path: Path, items: list) -> tuple[tuple[str, ...], np.ndarray, np.ndarray]:
+    ch = items[0][1]
+    _check_encoding(path, ch, JSON_ENCODING)
+    rows, stamps, log_times = [], [], []
+    ref: tuple[str, ...] | None = None
+    for k, (_, _, m) in enumerate(items):
+        obj = _json(path, ch, m, k)
+        try:
+            joints = obj["joints"]
+            names = [str(j["name"]) for j in joints]
+            pos = [float(j.get("position", np.nan)) for j in joints]
+        except (KeyError, TypeError, ValueError) as e:
+            raise McapInputError(f"message {k} on {ch.topic!r}: malformed "
+                                 f"{FOXGLOVE_JOINT_STATES_SCHEMA} ({_why(e)})", path) from None
+        if ref is None:
+            ref = tuple(names)
+            if not ref or len(set(ref)) != len(ref):
+                raise McapInputError(f"message 0: joint names {list(ref)} empty or repeated", path)
+        rows.append(pos if names == list(ref) else _by_name(path, names, ref, pos, k))
+        stamps.append(_json_stamp(obj))
+        log_times.append(m.log_time)
+    return ref, _stamp_or_log_time(stamps, log_times), np.asarray(rows, dtype=np.float64)
+
+
+def _decode_pose(path: Path, items: list) -> tuple[tuple[str, ...], np.ndarray, np.ndarray]:
+    ch = items[0][1]
+    _check_encoding(path, ch, JSON_ENCODING)
+    rows, stamps, log_times = [], [], []
+    for k, (_, _, m) in enumerate(items):
+        obj = _json(path, ch, m, k)
+        try:
+            p, q = obj["pose"]["position"], obj["pose"]["orientation"]
+            rows.append([float(p["x"]), float(p["y"]), float(p["z"]),
+                         float(q["x"]), float(q["y"]), float(q["z"]), float(q["w"])])
+        except (KeyError, TypeError, ValueError) as e:
+            raise McapInputError(f"message {k} on {ch.topic!r}: malformed {FOXGLOVE_POSE_SCHEMA} "
+                                 f"({_why(e)})", path) from None
+        stamps.append(_json_stamp(obj))
+        log_times.append(m.log_time)
+    return POSE_CHANNELS, _stamp_or_log_time(stamps, log_times), np.asarray(rows, np.float64)
+
+
+def continuous_quaternions(Y: np.ndarray) -> np.ndarray:
+    """Pose rows ``(T, 7)`` with quaternion signs made continuous (a copy).
+
+    ``q`` and ``-q`` are the same rotation; a fit through a sign flip would be a fit through a
+    jump. Each ``q_t`` is negated when its dot product with the (already fixed) ``q_{t-1}`` is
+    negative; then the whole episode is negated if needed so that ``w >= 0`` at the first sample,
+    making episodes consistent with one another.
+    """
+    Y = np.array(Y, dtype=np.float64, copy=True)
+    Q = Y[:, 3:7]
+    if Q.shape[0] == 0:
+        return Y
+    dots = np.einsum("ij,ij->i", Q[1:], Q[:-1])  # sign of each step before fixing
+    # q_t is flipped relative to the raw q_0 when an odd number of raw steps had a negative dot.
+    flips = np.concatenate([[0], np.cumsum(dots < 0) % 2])
+    sign = np.where(flips == 1, -1.0, 1.0)
+    if Q[0, 3] < 0:
+        sign = -sign
+    Y[:, 3:7] = Q * sign[:, None]
+    return Y
