@@ -18,8 +18,6 @@ app = typer.Typer(
 # Commands are registered below, one module each (cli/<command>.py).
 from cli import ingest as _ingest  # noqa: E402
 app.command("ingest")(_ingest.ingest_command)
-from cli import ingest as _ingest  # noqa: E402
-app.command("ingest")(_ingest.ingest_command)
 from cli import sim as _sim  # noqa: E402
 app.add_typer(_sim.app, name="sim")
 from cli import propose as _propose  # noqa: E402
