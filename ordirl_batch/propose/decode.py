@@ -4,14 +4,15 @@ clipped to the joint limits."""
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import polars as pl
 
 from ordirl_batch import promp
-from ordirl_batch.errors import CampaignError
+from ordirl_batch.errors import CampaignError, OrdirlError
 from ordirl_batch.propose.limits import JointLimits
 
 
@@ -31,16 +32,40 @@ class Timing:
         return np.round(np.arange(self.n_steps) * (1e9 / self.rate_hz)).astype(np.int64)
 
 
+def recorded_rate(paths: Sequence[str | Path]) -> float | None:
+    """Median message rate (Hz) of the first readable files among ``paths`` (up to 5), from
+    their timestamps; None when none can be read."""
+    from ordirl_batch.io.mcap_reader import read_episode
+
+    rates = []
+    for path in paths:
+        if len(rates) == 5:
+            break
+        try:
+            t = read_episode(path).t
+        except (OrdirlError, OSError):
+            continue
+        if t.shape[0] > 1 and np.median(np.diff(t)) > 0:
+            rates.append(1.0 / float(np.median(np.diff(t))))
+    return float(np.median(rates)) if rates else None
+
+
 def timing_from_dataset(df: pl.DataFrame) -> Timing:
-    """Median rate ``(n_samples - 1) / duration_s`` and median duration of the episodes
-    (complete ones; all of them if every episode is partial)."""
+    """The demos' rate and the median duration of their moving part (``duration_s``).
+
+    The rate is read from the demonstrations' source files (iteration 0 first) when they are
+    still there; otherwise it is estimated as ``(n_samples - 1) / duration_s`` (an upper bound:
+    ``n_samples`` counts the still ends that ``duration_s`` leaves out).
+    """
     rows = df.filter(~pl.col("partial")) if df.filter(~pl.col("partial")).height else df
     rows = rows.filter((pl.col("duration_s") > 0) & (pl.col("n_samples") > 1))
     if rows.height == 0:
         raise CampaignError("no episode with a positive duration to take the proposals' rate from")
     dur = rows["duration_s"].to_numpy().astype(np.float64)
-    rate = (rows["n_samples"].to_numpy().astype(np.float64) - 1.0) / dur
-    return Timing(rate_hz=float(np.median(rate)), duration_s=float(np.median(dur)))
+    rate = recorded_rate(rows.sort("iteration")["source"].to_list())
+    if rate is None:
+        rate = float(np.median((rows["n_samples"].to_numpy().astype(np.float64) - 1.0) / dur))
+    return Timing(rate_hz=rate, duration_s=float(np.median(dur)))
 
 
 @dataclass(frozen=True)
