@@ -24,6 +24,8 @@ from cli import propose as _propose  # noqa: E402
 app.command("propose")(_propose.propose_command)
 from cli import status as _status  # noqa: E402
 app.command("status")(_status.status_command)
+from cli import view as _view  # noqa: E402
+app.command("view")(_view.view_command)
 
 
 def main() -> None:  # pragma: no cover - console-script entry point

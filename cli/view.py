@@ -1,0 +1,37 @@
+"""``ordirl view``: the campaign in one Rerun recording (``.rrd``), optionally opened."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from cli.common import handles_errors, out, warn
+
+CampaignDir = Annotated[Path, typer.Option("--campaign", help="Campaign directory.")]
+OutFile = Annotated[Path | None, typer.Option(
+    "--out", help="Recording to write (default: <campaign>/ordirl.rrd).")]
+Spawn = Annotated[bool, typer.Option("--spawn", help="Open the recording in the Rerun viewer.")]
+Urdf = Annotated[Path | None, typer.Option(
+    "--urdf", help="Robot URDF: the model shown and the forward kinematics of the paths.")]
+GridSize = Annotated[int, typer.Option("--grid-size", min=2,
+                                       help="Pixels per side of the reward images.")]
+
+
+@handles_errors
+def view_command(campaign: CampaignDir = Path("campaign"), out_file: OutFile = None,
+                 spawn: Spawn = False, urdf: Urdf = None, grid_size: GridSize = 48) -> None:
+    """Write trajectories, latent space, reward, proposals and fit diagnostics to one recording."""
+    from ordirl_batch.view.recording import build_recording, open_viewer
+
+    report = build_recording(campaign, out_file, urdf=urdf, grid_size=grid_size)
+    for note in report.notes:
+        warn(note)
+    latent = "no model" if report.latent_dim is None else f"{report.latent_dim}-D latent space"
+    slices = ", ".join(report.reward_slices) or "none"
+    out.print(f"wrote {report.path}: {report.n_episodes} episodes"
+              f" (+{report.n_pending} pending proposals), {report.n_batches} proposal batches, "
+              f"{latent}, reward slices {slices}; end effector from {report.ee_source}")
+    if spawn and not open_viewer(report.path):
+        warn(f"no Rerun viewer on PATH: open {report.path} with `rerun {report.path}`")

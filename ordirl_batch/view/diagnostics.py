@@ -1,0 +1,83 @@
+"""``/fit``: fit diagnostics as scalars on the ``iteration`` timeline.
+
+``/fit/mean_tier`` is the mean tier index of the labelled episodes of each iteration (0: the
+demonstrations, ``k``: batch ``k``), the paper's Table II measure of a batch. The model's own
+figures (ELBO, k-fold accuracy, ARD lengthscales, output scale) are logged at the iteration of
+each fit the saved model's metadata records.
+
+Entities (``Scalars`` on ``iteration``, ``SeriesLines`` / ``SeriesPoints`` style static):
+    ``/fit/mean_tier``, ``/fit/elbo``, ``/fit/kfold_accuracy``, ``/fit/outputscale``,
+    ``/fit/lengthscale/z<i>``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import rerun as rr
+
+ROOT = "fit"
+
+
+@dataclass(frozen=True)
+class FitPoint:
+    """The figures of one fit: at campaign ``iteration``; any may be ``None`` (not recorded)."""
+
+    iteration: int
+    elbo: float | None = None
+    kfold_accuracy: float | None = None
+    lengthscales: tuple[float, ...] = ()
+    outputscale: float | None = None
+
+
+def mean_tier_per_iteration(tier: np.ndarray, iteration: np.ndarray) -> dict[int, float]:
+    """Iteration -> mean tier index of its labelled episodes (iterations with none are left out)."""
+    tier, iteration = np.asarray(tier), np.asarray(iteration)
+    out = {}
+    for k in np.unique(iteration):
+        t = tier[(iteration == k) & (tier >= 0)]
+        if t.size:
+            out[int(k)] = float(t.mean())
+    return out
+
+
+def _scalar(rec: rr.RecordingStream, path: str, name: str, points: Sequence[tuple[int, float]],
+            color: Sequence[int]) -> None:
+    if not points:
+        return
+    rec.log(path, rr.SeriesLines(colors=[color], names=[name]), static=True)
+    rec.log(path, rr.SeriesPoints(colors=[color], names=[name], markers=["circle"],
+                                  marker_sizes=[4.0]), static=True)
+    its = np.asarray([p[0] for p in points], dtype=np.int64)
+    vals = np.asarray([p[1] for p in points], dtype=np.float64)
+    rec.send_columns(path, indexes=[rr.TimeColumn("iteration", sequence=its)],
+                     columns=rr.Scalars.columns(scalars=vals))
+
+
+def log_diagnostics(rec: rr.RecordingStream, tier: np.ndarray, iteration: np.ndarray,
+                    fits: Sequence[FitPoint]) -> None:
+    """Log the ``/fit`` subtree.
+
+    Args:
+        tier, iteration: ``(N,)`` tier index (-1 unlabelled) and iteration of every episode.
+        fits: the model's figures, one per recorded fit.
+    """
+    mt = mean_tier_per_iteration(tier, iteration)
+    _scalar(rec, f"{ROOT}/mean_tier", "mean tier", sorted(mt.items()), (44, 160, 44))
+    fits = sorted(fits, key=lambda f: f.iteration)
+    _scalar(rec, f"{ROOT}/elbo", "ELBO",
+            [(f.iteration, f.elbo) for f in fits if f.elbo is not None], (31, 119, 180))
+    _scalar(rec, f"{ROOT}/kfold_accuracy", "k-fold accuracy",
+            [(f.iteration, f.kfold_accuracy) for f in fits if f.kfold_accuracy is not None],
+            (148, 103, 189))
+    _scalar(rec, f"{ROOT}/outputscale", "output scale",
+            [(f.iteration, f.outputscale) for f in fits if f.outputscale is not None],
+            (140, 86, 75))
+    q = max((len(f.lengthscales) for f in fits), default=0)
+    palette = [(31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189)]
+    for i in range(q):
+        _scalar(rec, f"{ROOT}/lengthscale/z{i}", f"lengthscale z{i}",
+                [(f.iteration, f.lengthscales[i]) for f in fits if len(f.lengthscales) > i],
+                palette[i % len(palette)])

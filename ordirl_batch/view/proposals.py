@@ -1,0 +1,133 @@
+"""``/proposals``: each batch's latent points and scores, and the acquisition surface.
+
+At step ``k`` of the ``iteration`` timeline: batch ``k``'s latent points (as its manifest gives
+them, in the latent space of the model that proposed them), their ``mu``, ``sigma``, ``kappa`` and
+``UCB`` (Eq. 4) and a table. The acquisition surface ``UCB(z) = mu(z) + kappa(z) sigma(z)`` of the
+batch's first pick is drawn only when the batch was proposed by the saved model (same model hash)
+*and* the surface evaluated at the first pick reproduces the manifest's ``ucb`` of that pick; any
+other batch gets a note saying why its surface is absent, so nothing disagrees with the saved model.
+
+Entities:
+    ``/proposals/points``: ``Points3D`` / ``Points2D`` on ``iteration``.
+    ``/proposals/scores``: ``AnyValues`` (``episode_id``, ``mu``, ``sigma``, ``kappa``, ``ucb``,
+    ``believed_tier``) on ``iteration``; ``/proposals/table``: ``TextDocument`` on ``iteration``.
+    ``/proposals/acquisition/<s>/ucb`` (and ``/kappa`` for Eq. 8), ``/points``: on ``iteration``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import rerun as rr
+
+from ordirl_batch.acquisition.box import SearchBox
+from ordirl_batch.acquisition.kappa import FixedKappa, VariableKappa
+from ordirl_batch.view import style
+from ordirl_batch.view.grid import Slice, make_slices
+from ordirl_batch.view.latent import plot_coordinates
+from ordirl_batch.view.reward import COLORMAPS, log_image
+from ordirl_batch.view.source import ProposalBatch
+
+ROOT = "proposals"
+UCB_RTOL = 1e-6  # relative agreement asked of the recomputed UCB at the first pick
+
+
+@dataclass(frozen=True)
+class Surface:
+    """The acquisition of a batch's first pick on one slice: ``ucb`` and ``kappa``, ``(H, W)``."""
+
+    slice: Slice
+    ucb: np.ndarray
+    kappa: np.ndarray
+
+
+def kappa_rule(batch: ProposalBatch, samples: np.ndarray) -> FixedKappa | VariableKappa:
+    """The kappa the batch's first pick was made with: fixed, or Eq. (8) over ``samples``."""
+    if batch.fixed_kappa is not None:
+        return FixedKappa(batch.fixed_kappa)
+    return VariableKappa(samples, SearchBox(batch.lower, batch.upper), float(batch.lambda_))
+
+
+def ucb(reward, rule, Z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``UCB(z) = mu(z) + kappa(z) sigma(z)`` (Eq. 4) and ``kappa(z)`` at ``Z (m, q)``."""
+    mean, var = reward.predict(Z)
+    kappa = rule.value_and_grad(Z)[0]
+    return mean + kappa * np.sqrt(np.maximum(var, 0.0)), kappa  # Eq. (4)
+
+
+def acquisition_surface(batch: ProposalBatch, model, samples: np.ndarray, dims: tuple[int, ...],
+                        grid_size: int) -> tuple[list[Surface] | None, str]:
+    """The first pick's surface over the batch's search box, sliced through that pick.
+
+    Returns ``(surfaces, note)``; ``surfaces`` is ``None`` when it cannot be drawn faithfully.
+    """
+    if model is None:
+        return None, "no saved model"
+    if batch.model_hash != model.model_hash:
+        return None, (f"proposed by model {batch.model_hash[:12]}, the saved model is "
+                      f"{model.model_hash[:12]}: its surface is not the saved model's")
+    rule = kappa_rule(batch, samples)
+    z0 = batch.z[:1]
+    check = float(ucb(model.reward, rule, z0)[0][0])
+    if not np.isclose(check, batch.ucb[0], rtol=UCB_RTOL, atol=UCB_RTOL):
+        return None, (f"the saved model gives UCB {check:.6g} at the first pick, the manifest "
+                      f"{batch.ucb[0]:.6g}: surface not drawn")
+    out = []
+    for s in make_slices(batch.lower, batch.upper, batch.z[0], dims, grid_size):
+        u, k = ucb(model.reward, rule, s.points)
+        out.append(Surface(s, s.to_image(u), s.to_image(k)))
+    return out, f"first pick's UCB reproduced ({check:.6g})"
+
+
+def _table(batch: ProposalBatch, note: str) -> str:
+    kappa = "Eq. 8 (variable)" if batch.fixed_kappa is None else f"{batch.fixed_kappa:g}"
+    lines = [f"# Batch {batch.iteration} ({batch.mode}, kappa {kappa})", "",
+             f"Model {batch.model_hash[:12]}. Acquisition surface: {note}.", "",
+             "| # | episode | z | mu | sigma | kappa | UCB | believed tier |",
+             "|---|---|---|---|---|---|---|---|"]
+    for k in range(len(batch)):
+        z = ", ".join(f"{v:.3g}" for v in batch.z[k])
+        lines.append(f"| {k} | {batch.ids[k]} | ({z}) | {batch.mu[k]:.4g} | {batch.sigma[k]:.4g} "
+                     f"| {batch.kappa[k]:.4g} | {batch.ucb[k]:.4g} | {batch.believed_tier[k]} |")
+    return "\n".join(lines)
+
+
+def log_proposals(rec: rr.RecordingStream, batches: Sequence[ProposalBatch], tiers: Sequence[str],
+                  dims: Sequence[int], tier_of: dict[str, int],
+                  surfaces: dict[int, tuple[list[Surface] | None, str]]) -> None:
+    """Log the ``/proposals`` subtree.
+
+    Args:
+        batches: the proposal batches; tiers: tier names; dims: latent dimensions drawn.
+        tier_of: episode id -> tier index for proposals already labelled (others are grey).
+        surfaces: iteration -> :func:`acquisition_surface` of that batch (missing: none drawn).
+    """
+    n_tiers = len(tiers)
+    rec.log(ROOT, style.tier_annotation(tiers), static=True)
+    for b in batches:
+        rec.set_time("iteration", sequence=b.iteration)
+        tier = np.asarray([tier_of.get(i, -1) for i in b.ids], dtype=np.int64)
+        P = plot_coordinates(b.z, dims, b.mu)
+        archetype = rr.Points3D if P.shape[1] == 3 else rr.Points2D
+        radii = np.full(len(b), style.PROPOSAL_RADIUS, dtype=np.float32)
+        rec.log(f"{ROOT}/points", archetype(P, colors=style.tier_colors(tier, n_tiers),
+                                            class_ids=style.class_ids(tier, n_tiers),
+                                            labels=list(b.ids), radii=radii))
+        rec.log(f"{ROOT}/scores", rr.AnyValues(episode_id=list(b.ids), mu=b.mu, sigma=b.sigma,
+                                               kappa=b.kappa, ucb=b.ucb,
+                                               believed_tier=b.believed_tier))
+        surfs, note = surfaces.get(b.iteration, (None, "not computed"))
+        rec.log(f"{ROOT}/table", rr.TextDocument(_table(b, note),
+                                                 media_type=rr.MediaType.MARKDOWN))
+        for surf in surfs or []:
+            base = f"{ROOT}/acquisition/{surf.slice.name}"
+            log_image(rec, f"{base}/ucb", surf.ucb, COLORMAPS["ucb"], static=False)
+            if b.fixed_kappa is None:
+                log_image(rec, f"{base}/kappa", surf.kappa, COLORMAPS["kappa"],
+                          (0.0, float(surf.kappa.max())), static=False)
+            rec.log(f"{base}/points", rr.Points2D(
+                surf.slice.to_pixels(b.z), colors=style.tier_colors(tier, n_tiers),
+                class_ids=style.class_ids(tier, n_tiers), labels=list(b.ids), radii=radii))
+    rec.reset_time()

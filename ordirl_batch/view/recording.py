@@ -1,0 +1,235 @@
+"""``ordirl view``: one Rerun recording (``.rrd``) of a campaign, written atomically.
+
+:func:`write_recording` reads the campaign (:mod:`ordirl_batch.view.source`), computes what is drawn
+from the saved records only (trajectories from the ProMP weights, the saved model's latent points
+and reward, the proposals' manifests), logs each entity subtree with its own ``log_*`` function on
+an explicit ``rr.RecordingStream`` and saves it with a default blueprint. The file appears only
+when complete: it is written to a temp file beside the target and moved over it.
+"""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+import uuid
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import rerun as rr
+
+from ordirl_batch import atomic, promp
+from ordirl_batch.campaign import Campaign
+from ordirl_batch.constants import DEFAULT_POSE_TOPIC, POSE_CHANNELS
+from ordirl_batch.errors import OrdirlError
+from ordirl_batch.view import diagnostics, latent, proposals, reward, trajectories
+from ordirl_batch.view.blueprint import Layout, build_blueprint
+from ordirl_batch.view.grid import DEFAULT_GRID_SIZE, latent_box, make_slices, slice_dims
+from ordirl_batch.view.kinematics import UrdfChain
+from ordirl_batch.view.source import ViewData, load_view_data
+from ordirl_batch.view.trajectories import DEFAULT_N_STEPS, Trajectory, resample
+
+APPLICATION_ID = "ordirl"
+ACQUISITION_GRID = 32
+
+
+@dataclass
+class RecordingReport:
+    """What went into the recording: the file, counts, and notes for the user."""
+
+    path: Path
+    n_episodes: int = 0
+    n_pending: int = 0
+    n_batches: int = 0
+    latent_dim: int | None = None
+    reward_slices: tuple[str, ...] = ()
+    ee_source: str = "none"
+    notes: list[str] = field(default_factory=list)
+
+
+def _robot_chain(data: ViewData, urdf: str | Path | None) -> tuple[UrdfChain | None, str]:
+    channels = data.manifest.channels
+    if tuple(channels[:3]) == POSE_CHANNELS[:3]:
+        return None, "pose channels"
+    if urdf is not None:
+        return UrdfChain.from_file(urdf, channels), f"forward kinematics of {Path(urdf).name}"
+    from ordirl_batch.sim.arm import ARM_URDF, JOINT_NAMES  # the simulator's arm, if it matches
+
+    if tuple(channels) == tuple(JOINT_NAMES):
+        return UrdfChain.from_file(ARM_URDF, channels), "forward kinematics of the simulator arm"
+    return None, "none"
+
+
+def _pending_trajectories(data: ViewData, n_steps: int,
+                          report: RecordingReport) -> list[Trajectory]:
+    """Proposals not in the dataset yet, read from their MCAP files."""
+    from ordirl_batch.io.mcap_reader import read_episode
+
+    known, out = set(data.episodes.ids), []
+    channels = list(data.manifest.channels)
+    for b in data.batches:
+        for pid, path in zip(b.ids, b.files, strict=True):
+            if pid in known:
+                continue
+            try:
+                raw = read_episode(path, topic=data.manifest.topic)
+                cols = [raw.channels.index(c) for c in channels]
+            except (OrdirlError, ValueError) as e:
+                report.notes.append(f"proposal {pid} not drawn: {e}")
+                continue
+            out.append(Trajectory(pid, -1, b.iteration, True,
+                                  resample(raw.positions[:, cols], n_steps)))
+    return out
+
+
+def _pose_paths(data: ViewData, trajs: list[Trajectory], n_steps: int) -> dict[str, np.ndarray]:
+    """End-effector positions from the pose topic of the episodes' own MCAP files, where present."""
+    from ordirl_batch.io.mcap_reader import read_episode
+
+    files = dict(zip(data.episodes.ids, data.episodes.source, strict=True))
+    for b in data.batches:
+        files.update({i: str(f) for i, f in zip(b.ids, b.files, strict=True)})
+    out = {}
+    for t in trajs:
+        try:
+            raw = read_episode(files[t.episode_id], topic=DEFAULT_POSE_TOPIC)
+        except (OrdirlError, KeyError, ValueError):
+            continue
+        out[t.episode_id] = resample(raw.positions[:, :3], n_steps)
+    return out
+
+
+def _fit_points(data: ViewData) -> list[diagnostics.FitPoint]:
+    model = data.model
+    if model is None:
+        return []
+    meta = dict(model.metadata or {})
+    hp = model.reward.hyperparameters
+    elbo = meta.get("elbo", getattr(model.reward, "elbo", None))
+    kfold = meta.get("kfold_accuracy")
+    if isinstance(meta.get("kfold"), dict):
+        kfold = meta["kfold"].get("accuracy", kfold)
+    it = int(meta.get("iteration", data.manifest.iteration))
+    return [diagnostics.FitPoint(
+        iteration=it, elbo=None if elbo is None else float(elbo),
+        kfold_accuracy=None if kfold is None else float(kfold),
+        lengthscales=tuple(float(v) for v in np.atleast_1d(hp.get("lengthscale", []))),
+        outputscale=None if hp.get("outputscale") is None else float(hp["outputscale"]))]
+
+
+def _recording_id(data: ViewData) -> str:
+    """Same campaign state, same recording id (the viewer then replaces, not duplicates, it)."""
+    h = data.model.model_hash if data.model is not None else ""
+    key = f"{data.root.resolve()}|{h}|{','.join(data.episodes.ids)}|{data.last_iteration}"
+    return str(uuid.uuid5(uuid.NAMESPACE_URL, key))
+
+
+def build_recording(campaign_dir: str | Path, out_path: str | Path | None = None, *,
+                    urdf: str | Path | None = None, grid_size: int = DEFAULT_GRID_SIZE,
+                    n_steps: int = DEFAULT_N_STEPS) -> RecordingReport:
+    """Write the recording of ``campaign_dir`` to ``out_path`` (default ``<campaign>/ordirl.rrd``).
+
+    Returns a :class:`RecordingReport`. On any error nothing is written (the temp file is removed).
+    """
+    data = load_view_data(campaign_dir)
+    out = Path(out_path) if out_path is not None else Campaign(campaign_dir).recording_path
+    report = RecordingReport(path=out, n_episodes=len(data.episodes), n_batches=len(data.batches))
+    m, ep, model = data.manifest, data.episodes, data.model
+    tiers = m.tiers
+
+    # --- trajectories --------------------------------------------------------------------------
+    Y = promp.trajectory(ep.weights, m.n_basis, m.n_dofs, n_steps=n_steps)  # Eq. (9)
+    trajs = [Trajectory(ep.ids[n], int(ep.tier[n]), int(ep.iteration[n]), False, Y[n])
+             for n in range(len(ep))]
+    pending = _pending_trajectories(data, n_steps, report) if data.batches else []
+    report.n_pending = len(pending)
+    trajs += pending
+    chain, report.ee_source = _robot_chain(data, urdf)
+    poses = {}
+    if chain is None and report.ee_source == "none":
+        poses = _pose_paths(data, trajs, n_steps)
+        if poses:
+            report.ee_source = f"{DEFAULT_POSE_TOPIC} messages"
+
+    # --- model: latent points, reward slices, proposals -------------------------------------
+    layout_slices: tuple[str, ...] = ()
+    values, dims, mean_at_Z, anchor = [], (), None, None
+    if model is not None:
+        Z = np.asarray(model.Z, dtype=np.float64)
+        report.latent_dim = q = Z.shape[1]
+        hp = model.reward.hyperparameters
+        dims = slice_dims(q, np.asarray(hp.get("lengthscale", [])))
+        mean_at_Z, _ = model.reward.predict(Z)
+        anchor = int(np.argmax(mean_at_Z))
+        lo, hi = latent_box(Z)
+        values = reward.evaluate(model.reward, make_slices(lo, hi, Z[anchor], dims, grid_size))
+        layout_slices = tuple(v.slice.name for v in values)
+        report.reward_slices = layout_slices
+    else:
+        report.notes.append("no saved model: latent space, reward and diagnostics left out "
+                            "(run `ordirl fit`)")
+    best = None
+    if trajs:
+        order = (mean_at_Z if mean_at_Z is not None else ep.tier.astype(np.float64))
+        best = trajs[int(np.argmax(order))] if len(order) else trajs[-1]
+    # Eq. (8) counts the labelled samples (the Data of Algorithm 1), as `propose` does.
+    labelled = None if model is None else np.asarray(model.Z)[np.asarray(model.y) >= 0]
+    surfaces = {b.iteration: proposals.acquisition_surface(b, model, labelled, dims,
+                                                           ACQUISITION_GRID)
+                for b in data.batches}
+    acq_slices, has_kappa = (), False
+    if data.batches and surfaces[data.batches[-1].iteration][0]:
+        acq_slices = tuple(s.slice.name for s in surfaces[data.batches[-1].iteration][0])
+        has_kappa = data.batches[-1].fixed_kappa is None
+    report.notes += [f"batch {k}: acquisition surface not drawn ({note})"
+                     for k, (surf, note) in surfaces.items() if surf is None]
+    layout = Layout(channels=tuple(m.channels), latent_3d=len(dims) == 3,
+                    reward_slices=layout_slices, acquisition_slices=acq_slices,
+                    has_kappa=has_kappa, has_ee=chain is not None or bool(poses)
+                    or report.ee_source == "pose channels")
+    tier_of = {i: int(t) for i, t in zip(ep.ids, ep.tier, strict=True) if t >= 0}
+
+    def _write(tmp: Path) -> None:
+        rec = rr.RecordingStream(application_id=APPLICATION_ID, recording_id=_recording_id(data))
+        rec.set_log_time_enabled(False)
+        try:
+            rec.save(tmp, default_blueprint=build_blueprint(layout))
+            rec.send_recording_name(f"ordirl campaign {data.root.name}")
+            trajectories.log_trajectories(rec, trajs, m.channels, tiers, chain=chain,
+                                          animate=best, ee_override=poses or None)
+            if model is not None:
+                latent.log_latent(rec, model.Z, ep.ids, ep.tier, ep.iteration, tiers, dims,
+                                  mean=mean_at_Z, last_iteration=data.last_iteration)
+                reward.log_reward(rec, values, model.Z, ep.ids, ep.tier, tiers, ep.ids[anchor])
+            if data.batches:
+                proposals.log_proposals(rec, data.batches, tiers, dims, tier_of, surfaces)
+            diagnostics.log_diagnostics(rec, ep.tier, ep.iteration, _fit_points(data))
+            rec.flush()
+        finally:
+            rec.disconnect()
+
+    atomic.write_with(out, _write)
+    return report
+
+
+def write_recording(campaign_dir: str | Path, out_path: str | Path | None = None, *,
+                    urdf: str | Path | None = None, spawn: bool = False,
+                    grid_size: int = DEFAULT_GRID_SIZE) -> Path:
+    """Write the campaign's recording and return its path (see :func:`build_recording`).
+
+    ``spawn=True`` then opens it in the Rerun viewer when one is installed.
+    """
+    report = build_recording(campaign_dir, out_path, urdf=urdf, grid_size=grid_size)
+    if spawn:
+        open_viewer(report.path)
+    return report.path
+
+
+def open_viewer(path: Path) -> bool:
+    """Start the Rerun viewer on ``path`` in the background; ``False`` when none is installed."""
+    exe = shutil.which("rerun")
+    if exe is None:
+        return False
+    subprocess.Popen([exe, str(path)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                     start_new_session=True)
+    return True

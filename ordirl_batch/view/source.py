@@ -1,0 +1,194 @@
+"""Everything the recording shows, read from the campaign directory and nothing else.
+
+:func:`load_view_data` reads the stages' records (``manifest.json``, ``dataset.parquet``, the saved
+model through ``load_model``, ``proposals/iter_XXX/manifest.json``) into one read-only record. The
+view never refits or re-optimises anything: the latent points are the saved model's ``Z``, the
+reward is the saved ``OrdinalGP``, the proposals' scores are the ones their manifests hold.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ordirl_batch.campaign import Campaign, Manifest, tier_index
+from ordirl_batch.errors import CampaignError, OrdirlError
+from ordirl_batch.schemas import validate
+
+
+@dataclass(frozen=True)
+class Episodes:
+    """The rows of ``dataset.parquet`` the view uses, in dataset order (``N`` episodes).
+
+    Attributes:
+        ids: episode ids ``(N,)``; tier: tier index ``(N,)`` int, -1 unlabelled;
+        iteration: ``(N,)`` int, 0 for demonstrations; weights: ``(N, d * B)`` dof-major;
+        duration_s: ``(N,)``; source: source MCAP paths ``(N,)``.
+    """
+
+    ids: tuple[str, ...]
+    tier: np.ndarray
+    iteration: np.ndarray
+    weights: np.ndarray
+    duration_s: np.ndarray
+    source: tuple[str, ...]
+
+    def __len__(self) -> int:
+        return len(self.ids)
+
+    @property
+    def is_proposal(self) -> np.ndarray:
+        """``(N,)`` bool: the episode came from a proposal batch (``iteration > 0``)."""
+        return self.iteration > 0
+
+
+@dataclass(frozen=True)
+class ProposalBatch:
+    """One ``proposals/iter_XXX/`` folder (``schemas/proposals.schema.json``), as arrays.
+
+    Attributes:
+        iteration: the batch number ``k``; folder: the folder.
+        ids: proposal episode ids ``(P,)``; files: their MCAP paths ``(P,)``.
+        z: latent points ``(P, q)`` in the latent space of the model that proposed them
+            (``model_hash``); mu, sigma, kappa, ucb: ``(P,)`` as the manifest holds them (each
+            pick's mu and sigma are from the model conditioned on the earlier picks).
+        believed_tier: ``(P,)`` tier index the batch conditioned each pick on (kriging believer).
+        mode: ``exploit`` or ``explore``; fixed_kappa: the batch's fixed kappa (``None`` for the
+            variable kappa of Eq. 8); lambda_: Eq. 8's interval width (explore) or ``None``.
+        lower, upper: the search box ``(q,)``; manifest: the raw JSON.
+    """
+
+    iteration: int
+    folder: Path
+    ids: tuple[str, ...]
+    files: tuple[Path, ...]
+    z: np.ndarray
+    mu: np.ndarray
+    sigma: np.ndarray
+    kappa: np.ndarray
+    ucb: np.ndarray
+    believed_tier: np.ndarray
+    mode: str
+    fixed_kappa: float | None
+    lambda_: float | None
+    model_hash: str
+    lower: np.ndarray
+    upper: np.ndarray
+    manifest: dict[str, Any]
+
+    def __len__(self) -> int:
+        return len(self.ids)
+
+
+@dataclass(frozen=True)
+class ViewData:
+    """The read-only picture of one campaign.
+
+    Attributes:
+        root: the campaign folder; manifest: its :class:`Manifest`; episodes: the dataset rows;
+        model: the saved ``FittedModel`` (``None`` before the first ``ordirl fit``);
+        batches: the proposal batches in iteration order.
+    """
+
+    root: Path
+    manifest: Manifest
+    episodes: Episodes
+    model: Any
+    batches: tuple[ProposalBatch, ...]
+
+    @property
+    def tiers(self) -> tuple[str, ...]:
+        return self.manifest.tiers
+
+    @property
+    def last_iteration(self) -> int:
+        """The largest iteration seen in the dataset, the manifest or a proposal batch."""
+        its = [int(self.manifest.iteration), *(b.iteration for b in self.batches)]
+        if len(self.episodes):
+            its.append(int(self.episodes.iteration.max()))
+        return max(its)
+
+
+def _episodes(campaign: Campaign, manifest: Manifest) -> Episodes:
+    df = campaign.read_dataset(manifest)
+    D = manifest.n_weights
+    W = (np.asarray(df["weights"].to_list(), dtype=np.float64).reshape(df.height, D)
+         if df.height else np.zeros((0, D)))
+    return Episodes(
+        ids=tuple(df["episode_id"].to_list()),
+        tier=np.asarray(tier_index(df), dtype=np.int64),
+        iteration=np.asarray(df["iteration"].to_list(), dtype=np.int64),
+        weights=W,
+        duration_s=np.asarray(df["duration_s"].to_list(), dtype=np.float64),
+        source=tuple(df["source"].to_list()),
+    )
+
+
+def _tier_number(value: str, tiers: list[str]) -> int:
+    """A tier given by name or by index (as a string) -> its index; -1 when neither."""
+    if value in tiers:
+        return tiers.index(value)
+    return int(value) if str(value).isdigit() else -1
+
+
+def read_batch(folder: Path) -> ProposalBatch:
+    """Read ``proposals/iter_XXX/manifest.json`` (checked against its schema) as arrays."""
+    path = folder / "manifest.json"
+    try:
+        obj = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise CampaignError(f"proposal manifest is not readable JSON ({e})", path) from None
+    try:
+        validate(obj, "proposals", path)
+    except OrdirlError as e:
+        raise CampaignError(str(e)) from None
+    entries = sorted(obj["proposals"], key=lambda e: e["index"])
+    q = {len(e["z"]) for e in entries}
+    if q != {int(obj["latent_dim"])}:
+        raise CampaignError(f"field proposals/*/z: lengths {sorted(q)} differ from latent_dim "
+                            f"{obj['latent_dim']}", path)
+
+    def col(name: str) -> np.ndarray:
+        return np.asarray([e[name] for e in entries], dtype=np.float64)
+
+    box = obj["search_box"]
+    return ProposalBatch(
+        iteration=int(obj["iteration"]), folder=folder,
+        ids=tuple(e["episode_id"] for e in entries),
+        files=tuple(folder / e["file"] for e in entries),
+        z=col("z"), mu=col("mu"), sigma=col("sigma"), kappa=col("kappa"), ucb=col("ucb"),
+        believed_tier=np.asarray([_tier_number(e["believed_tier"], obj["tiers"])
+                                  for e in entries], dtype=np.int64),
+        mode=obj["mode"],
+        fixed_kappa=None if obj["kappa"] is None else float(obj["kappa"]),
+        lambda_=None if obj["lambda"] is None else float(obj["lambda"]),
+        model_hash=obj["model_hash"],
+        lower=np.asarray(box["lower"], dtype=np.float64),
+        upper=np.asarray(box["upper"], dtype=np.float64),
+        manifest=obj,
+    )
+
+
+def load_view_data(campaign_dir: str | Path) -> ViewData:
+    """Read a campaign for the recording (no stage is run, nothing is written)."""
+    campaign = Campaign(campaign_dir)
+    manifest = campaign.read_manifest()
+    episodes = _episodes(campaign, manifest)
+    model = None
+    if campaign.model_dir.is_dir():
+        from ordirl_batch.model.stage import load_model  # a saved model is optional
+
+        model = load_model(campaign.root)
+        if tuple(model.episode_ids) != episodes.ids:
+            raise CampaignError("the saved model was fitted on other episodes than dataset.parquet "
+                                "holds (run `ordirl fit` again)", campaign.model_dir)
+    batches = []
+    if campaign.proposals_dir.is_dir():
+        for folder in sorted(campaign.proposals_dir.glob("iter_[0-9][0-9][0-9]")):
+            if folder.is_dir() and (folder / "manifest.json").is_file():
+                batches.append(read_batch(folder))
+    return ViewData(campaign.root, manifest, episodes, model, tuple(batches))
