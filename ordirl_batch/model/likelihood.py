@@ -1,0 +1,165 @@
+"""The ordinal (cumulative probit) likelihood of Sec. II-B, Eqs. (1)-(3), as a GPyTorch likelihood.
+
+Tier ``k`` of ``C`` owns the interval ``(a_{k-1}, a_k]`` of the latent reward ``f``, with bin
+edges at the tier mid-values ``a_k = k + 0.5`` (Sec. IV) and ``a_{-1} = -inf``, ``a_{C-1} = +inf``:
+
+    p(o = k | f) = Phi((a_k - f) / sigma) - Phi((a_{k-1} - f) / sigma)          # Eqs. (1)-(3)
+
+Everything is computed as ``log(Phi(b) - Phi(a))`` in log space (``log_ndtr`` and a stable
+log-difference, mirrored for the upper tail), so that values and gradients stay finite far in the
+tails, where Gauss-Hermite nodes land (``|f|`` of 15 and more with ``sigma = 0.25``).
+Work in float64.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+import torch
+from gpytorch.likelihoods.likelihood import _OneDimensionalLikelihood
+from gpytorch.utils.quadrature import GaussHermiteQuadrature1D
+from torch import Tensor
+from torch.distributions import Categorical
+
+from ordirl_batch.constants import DEFAULT_SIGMA
+from ordirl_batch.errors import InputDataError
+
+_LN2 = math.log(2.0)
+
+
+def log1mexp(x: Tensor) -> Tensor:
+    """``log(1 - exp(x))`` for ``x < 0``, accurate on both sides of ``-log 2`` (Maechler 2012)."""
+    return torch.where(x > -_LN2, torch.log(-torch.expm1(x)), torch.log1p(-torch.exp(x)))
+
+
+def log_ndtr_diff(hi: Tensor, lo: Tensor) -> Tensor:
+    """``log(Phi(hi) - Phi(lo))`` for ``lo < hi`` elementwise, stable in both tails.
+
+    When ``lo > 0`` both values sit in the upper tail, where ``Phi`` rounds to 1; the mirror
+    ``Phi(hi) - Phi(lo) = Phi(-lo) - Phi(-hi)`` moves them to the lower tail, where ``log_ndtr`` is
+    exact.
+    """
+    mirror = lo > 0
+    hi_, lo_ = torch.where(mirror, -lo, hi), torch.where(mirror, -hi, lo)
+    log_hi = torch.special.log_ndtr(hi_)
+    log_lo = torch.special.log_ndtr(lo_)
+    return log_hi + log1mexp(log_lo - log_hi)
+
+
+class _GaussHermite64(GaussHermiteQuadrature1D):
+    """GPyTorch's Gauss-Hermite rule with nodes and weights kept in float64.
+
+    The stock module builds them with ``torch.Tensor(...)``, which rounds to float32 (relative error
+    of about 1e-7 in every expectation).
+    """
+
+    def _locs_and_weights(self, num_locs: int) -> tuple[Tensor, Tensor]:
+        locations, weights = np.polynomial.hermite.hermgauss(num_locs)
+        return (
+            torch.as_tensor(locations, dtype=torch.float64),
+            torch.as_tensor(weights, dtype=torch.float64),
+        )
+
+
+class OrdinalLikelihood(_OneDimensionalLikelihood):
+    """Cumulative probit likelihood over ``n_classes`` ordered tiers, Eqs. (1)-(3).
+
+    Args:
+        n_classes: number of tiers ``C`` (at least 2).
+        sigma: probit noise on the tier scale (Sec. IV: 0.25, a fourth of a tier's span).
+        num_locs: Gauss-Hermite nodes of the expected log-likelihood.
+    """
+
+    has_analytic_marginal: bool = True
+
+    def __init__(self, n_classes: int, sigma: float = DEFAULT_SIGMA, num_locs: int = 20) -> None:
+        super().__init__()
+        if int(n_classes) != n_classes or n_classes < 2:
+            raise InputDataError(
+                f"OrdinalLikelihood: n_classes must be an integer >= 2, got {n_classes!r}"
+            )
+        if not (math.isfinite(sigma) and sigma > 0):
+            raise InputDataError(
+                f"OrdinalLikelihood: sigma must be a positive number, got {sigma!r}"
+            )
+        self.n_classes = int(n_classes)
+        self.sigma = float(sigma)
+        self.quadrature = _GaussHermite64(num_locs)
+        # Bin edges at the tier mid-values 0.5, 1.5, ..., C - 1.5 (Sec. IV).
+        self.register_buffer("edges", torch.arange(self.n_classes - 1, dtype=torch.float64) + 0.5)
+
+    # --- the density ----------
+
+    def _log_prob_scaled(self, y: Tensor, f: Tensor, scale: Tensor | float) -> Tensor:
+        """``log(Phi((a_y - f)/s) - Phi((a_{y-1} - f)/s))``, broadcasting ``y`` against ``f``.
+
+        The infinite end edges are replaced by a finite dummy where they are masked out, so that no
+        ``inf - inf`` (and no NaN gradient) appears in the branch ``torch.where`` discards.
+        """
+        C = self.n_classes
+        y = y.long()
+        edges = self.edges.to(f.dtype)
+        y_b = torch.broadcast_to(y, torch.broadcast_shapes(y.shape, f.shape))
+        upper = edges[y_b.clamp(max=C - 2)]  # a_y, valid unless y == C - 1
+        lower = edges[(y_b - 1).clamp(min=0)]  # a_{y-1}, valid unless y == 0
+        is_bottom, is_top = y_b == 0, y_b == C - 1
+        upper = torch.where(is_top, lower + 1.0, upper)
+        lower = torch.where(is_bottom, upper - 1.0, lower)
+        z_hi = (upper - f) / scale
+        z_lo = (lower - f) / scale
+        middle = log_ndtr_diff(z_hi, z_lo)  # Eq. (2)
+        bottom = torch.special.log_ndtr(z_hi)  # Eq. (1)
+        top = torch.special.log_ndtr(-z_lo)  # Eq. (3): 1 - Phi(z) = Phi(-z)
+        return torch.where(is_bottom, bottom, torch.where(is_top, top, middle))
+
+    def log_prob(self, y: Tensor, f: Tensor) -> Tensor:
+        """``log p(o = y | f)``, Eqs. (1)-(3); ``y`` integer tiers broadcast against ``f``."""
+        return self._log_prob_scaled(y, f, self.sigma)
+
+    def log_probs_all(self, f: Tensor, scale: Tensor | float | None = None) -> Tensor:
+        """Log-probabilities of every tier, shape ``f.shape + (C,)``."""
+        classes = torch.arange(self.n_classes, device=f.device)
+        s = (
+            self.sigma
+            if scale is None
+            else (scale.unsqueeze(-1) if torch.is_tensor(scale) else scale)
+        )
+        return self._log_prob_scaled(classes, f.unsqueeze(-1), s)
+
+    def forward(self, function_samples: Tensor, *args: Any, **kwargs: Any) -> Categorical:
+        """``p(o | f)`` for each sample, a categorical over the ``C`` tiers."""
+        return Categorical(logits=self.log_probs_all(function_samples))
+
+    # --- integrals against a Gaussian over f ----------
+
+    def expected_log_prob(
+        self, observations: Tensor, function_dist: Any, *args: Any, **kwargs: Any
+    ) -> Tensor:
+        """``E_{N(f; mu, v)}[log p(o | f)]`` by Gauss-Hermite quadrature on the stable log-density.
+
+        ``function_dist`` is anything with ``.mean`` and ``.variance`` (a diagonal
+        ``MultivariateNormal`` or a ``torch.distributions.Normal``), shape ``(n,)``.
+        """
+        return self.quadrature(lambda f: self.log_prob(observations, f), function_dist)
+
+    def marginal_log_probs(self, mean: Tensor, var: Tensor) -> Tensor:
+        """Closed-form ``log p(o = k)`` under ``f ~ N(mean, var)``, shape ``mean.shape + (C,)``.
+
+        ``p(o=k) = Phi((a_k - mu)/s) - Phi((a_{k-1} - mu)/s)`` with ``s = sqrt(sigma^2 + v)``.
+        """
+        s = torch.sqrt(self.sigma**2 + var)
+        return self.log_probs_all(mean, s)
+
+    def marginal(self, function_dist: Any, *args: Any, **kwargs: Any) -> Categorical:
+        """The predictive distribution over tiers (closed form; probabilities sum to 1)."""
+        log_p = self.marginal_log_probs(function_dist.mean, function_dist.variance)
+        return Categorical(probs=log_p.exp())
+
+    def log_marginal(
+        self, observations: Tensor, function_dist: Any, *args: Any, **kwargs: Any
+    ) -> Tensor:
+        """``log p(o = observations)`` under ``function_dist`` (closed form)."""
+        s = torch.sqrt(self.sigma**2 + function_dist.variance)
+        return self._log_prob_scaled(observations, function_dist.mean, s)

@@ -1,0 +1,88 @@
+"""Whitened variational GP posterior ``q(u) = N(L m, L S S^T L^T)`` at inducing inputs ``Z_u``.
+
+``L`` is the Cholesky factor of ``K(Z_u, Z_u)``; ``m`` (``(M,)``) and the lower-triangular ``S``
+(``(M, M)``) are the variational parameters, with ``KL(q || p) = KL(N(m, S S^T) || N(0, I))``.
+With ``Z_u`` equal to the training inputs this is GPflow's VGP (the paper's model, [17]); with
+fewer, learned inducing inputs it is the sparse SVGP of Hensman et al. All tensors float64.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import Tensor
+
+from ordirl_batch.model.kernel import matern32
+
+JITTER = 1e-6  # relative to the output scale
+MIN_VAR = 1e-12
+
+
+def chol_kuu(Zu: Tensor, lengthscale: Tensor, outputscale: Tensor) -> Tensor:
+    """Cholesky factor ``L`` of ``K(Z_u, Z_u) + jitter I``, shape ``(M, M)``."""
+    K = matern32(Zu, Zu, lengthscale, outputscale)
+    eye = torch.eye(Zu.shape[0], dtype=Zu.dtype)
+    return torch.linalg.cholesky(K + JITTER * outputscale * eye)
+
+
+def kl_whitened(q_mu: Tensor, q_sqrt: Tensor) -> Tensor:
+    """``KL(N(m, S S^T) || N(0, I))`` for lower-triangular ``S`` with positive diagonal."""
+    M = q_mu.shape[0]
+    return 0.5 * (
+        q_sqrt.pow(2).sum() + q_mu.pow(2).sum() - M - 2.0 * torch.log(torch.diagonal(q_sqrt)).sum()
+    )
+
+
+def marginals_at_inducing(L: Tensor, q_mu: Tensor, q_sqrt: Tensor) -> tuple[Tensor, Tensor]:
+    """Mean and variance of ``q(f)`` at the inducing inputs themselves (``f = L v``), ``(M,)``."""
+    LS = L @ q_sqrt
+    return L @ q_mu, LS.pow(2).sum(-1)
+
+
+def marginals(
+    X: Tensor,
+    Zu: Tensor,
+    L: Tensor,
+    q_mu: Tensor,
+    q_sqrt: Tensor,
+    lengthscale: Tensor,
+    outputscale: Tensor,
+) -> tuple[Tensor, Tensor]:
+    """Mean and variance of ``q(f(X))`` (zero prior mean), each ``(m,)``, ``X`` of shape ``(m, d)``.
+
+    ``A = L^{-1} K(Z_u, X)``; mean ``A^T m``; variance ``k(x, x) - |A|^2 + |S^T A|^2``.
+    """
+    Kux = matern32(Zu, X, lengthscale, outputscale)
+    A = torch.linalg.solve_triangular(L, Kux, upper=False)
+    mean = A.transpose(-1, -2) @ q_mu
+    var = outputscale - A.pow(2).sum(0) + (q_sqrt.transpose(-1, -2) @ A).pow(2).sum(0)
+    return mean, var.clamp_min(MIN_VAR)
+
+
+def joint(
+    X: Tensor,
+    Zu: Tensor,
+    L: Tensor,
+    q_mu: Tensor,
+    q_sqrt: Tensor,
+    lengthscale: Tensor,
+    outputscale: Tensor,
+) -> tuple[Tensor, Tensor]:
+    """Mean ``(m,)`` and full covariance ``(m, m)`` of ``q(f(X))`` (zero prior mean)."""
+    Kux = matern32(Zu, X, lengthscale, outputscale)
+    A = torch.linalg.solve_triangular(L, Kux, upper=False)
+    SA = q_sqrt.transpose(-1, -2) @ A
+    cov = matern32(X, X, lengthscale, outputscale) - A.transpose(-1, -2) @ A
+    cov = cov + SA.transpose(-1, -2) @ SA
+    return A.transpose(-1, -2) @ q_mu, 0.5 * (cov + cov.transpose(-1, -2))
+
+
+def whiten(mean: Tensor, cov: Tensor, L: Tensor) -> tuple[Tensor, Tensor]:
+    """The whitened parameters ``(m, S)`` of ``N(mean, cov)`` over ``f_u = L v``: the warm start of
+    a model whose inducing inputs changed (``m = L^{-1} mean``, ``S = chol(L^{-1} cov L^{-T})``)."""
+    m = torch.linalg.solve_triangular(L, mean.unsqueeze(-1), upper=False).squeeze(-1)
+    B = torch.linalg.solve_triangular(L, cov, upper=False)
+    C = torch.linalg.solve_triangular(L, B.transpose(-1, -2), upper=False)
+    C = 0.5 * (C + C.transpose(-1, -2))
+    eye = torch.eye(C.shape[0], dtype=C.dtype)
+    S = torch.linalg.cholesky(C + 1e-9 * eye)
+    return m, S

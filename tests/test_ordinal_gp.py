@@ -1,0 +1,213 @@
+"""The ordinal GP reward model: API, determinism, the kriging believer, and an independent check
+of the variational optimum for fixed hyperparameters."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from scipy.optimize import minimize
+from scipy.special import log_ndtr
+
+from ordirl_batch import OrdinalGP
+from ordirl_batch.errors import InputDataError, ModelError
+
+
+def test_predictions_have_the_documented_shapes(fitted_gp):
+    gp, X, y = fitted_gp
+    Xs = np.random.default_rng(5).uniform(size=(7, 2))
+    mean, var = gp.predict(Xs)
+    assert mean.shape == (7,) and var.shape == (7,) and np.all(var > 0)
+    p = gp.predict_proba(Xs)
+    assert p.shape == (7, 3)
+    np.testing.assert_allclose(p.sum(1), 1.0, atol=1e-12)
+    et = gp.expected_tier(Xs)
+    assert et.shape == (7,) and np.all((et >= 0) & (et <= 2))
+    # The training tiers are recovered (smooth tertiles of a smooth function).
+    assert np.mean(gp.predict_proba(X).argmax(1) == y) >= 0.8
+    lp = gp.log_predictive(X, y)
+    assert lp.shape == (25,) and np.all(lp <= 0)
+
+
+def test_hyperparameters_are_plain_and_initialised_at_a_tenth_of_the_span(tier_data):
+    X, y = tier_data(15, 2)
+    X = X * np.array([1.0, 7.0])
+    gp = OrdinalGP(3, n_restarts=1, max_iter=0).fit(X, y)
+    h = gp.hyperparameters
+    assert set(h) >= {"lengthscale", "outputscale", "mean", "sigma", "n_classes"}
+    assert all(isinstance(v, float) for v in h["lengthscale"])
+    span = X.max(0) - X.min(0)
+    np.testing.assert_allclose(h["lengthscale"], span / 10, rtol=1e-12)  # Sec. IV
+    assert h["sigma"] == 0.25 and h["mean"] == 1.0
+
+
+def test_same_seed_same_model(tier_data, fast_gp):
+    X, y = tier_data(20, 3)
+    a = fast_gp(n_restarts=2, seed=4).fit(X, y)
+    b = fast_gp(n_restarts=2, seed=4).fit(X, y)
+    assert a.hyperparameters == b.hyperparameters
+    np.testing.assert_array_equal(a.predict(X)[0], b.predict(X)[0])
+
+
+def test_hyperparameters_can_be_given_back_and_are_held_fixed(fitted_gp, fast_gp):
+    gp, X, y = fitted_gp
+    h = gp.hyperparameters
+    again = fast_gp(hyperparameters=h, max_iter=400).fit(X, y)
+    np.testing.assert_allclose(again.hyperparameters["lengthscale"], h["lengthscale"], rtol=1e-12)
+    assert again.hyperparameters["outputscale"] == pytest.approx(h["outputscale"], rel=1e-12)
+    # Same hyperparameters, unique variational optimum: the same posterior.
+    np.testing.assert_allclose(again.predict(X)[0], gp.predict(X)[0], atol=2e-3)
+
+
+def test_condition_on_adds_points_and_keeps_hyperparameters(fitted_gp):
+    gp, X, y = fitted_gp
+    before = gp.predict(X)[0].copy()
+    Xn = np.array([[0.5, 0.5], [0.9, 0.1]])
+    mean0, _ = gp.predict(Xn)
+    new = gp.condition_on(Xn, np.array([2, 0]))
+    assert new is not gp and new.hyperparameters == gp.hyperparameters
+    np.testing.assert_array_equal(gp.predict(X)[0], before)  # the original is untouched
+    mean1, var1 = new.predict(Xn)
+    assert mean1[0] > mean0[0] or mean0[0] > 1.5  # pulled towards tier 2
+    assert mean1[1] < mean0[1] or mean0[1] < 0.5  # pulled towards tier 0
+    # The kriging believer equals a from-scratch fit with the same fixed hyperparameters.
+    scratch = OrdinalGP(3, hyperparameters=gp.hyperparameters, n_restarts=1, max_iter=600)
+    scratch.fit(np.vstack([X, Xn]), np.concatenate([y, [2, 0]]))
+    np.testing.assert_allclose(new.predict(Xn)[0], scratch.predict(Xn)[0], atol=5e-3)
+
+
+def test_posterior_torch_matches_predict_and_is_differentiable(fitted_gp):
+    gp, X, _ = fitted_gp
+    Z = torch.tensor([[0.2, 0.3], [0.7, 0.9], list(X[0])], dtype=torch.float64, requires_grad=True)
+    mean, var = gp.posterior_torch(Z)
+    m_np, v_np = gp.predict(Z.detach().numpy())
+    np.testing.assert_allclose(mean.detach().numpy(), m_np, rtol=1e-12)
+    np.testing.assert_allclose(var.detach().numpy(), v_np, rtol=1e-12)
+    ucb = (mean + 2.0 * var.sqrt()).sum()
+    (g,) = torch.autograd.grad(ucb, Z)
+    assert torch.all(torch.isfinite(g))
+    eps = 1e-6
+    for i in range(3):
+        for j in range(2):
+            Zp, Zm = Z.detach().clone(), Z.detach().clone()
+            Zp[i, j] += eps
+            Zm[i, j] -= eps
+            fp = gp.posterior_torch(Zp)
+            fm = gp.posterior_torch(Zm)
+            num = ((fp[0] + 2 * fp[1].sqrt()).sum() - (fm[0] + 2 * fm[1].sqrt()).sum()) / (2 * eps)
+            assert float(g[i, j]) == pytest.approx(float(num), rel=1e-4, abs=1e-6)
+    with pytest.raises(InputDataError):
+        gp.posterior_torch(Z.detach().float())
+
+
+@pytest.mark.parametrize(
+    "X, y, match",
+    [
+        (np.ones((4, 2)), np.array([0, 1, 2]), "shape"),
+        (np.array([[0.0], [np.nan], [1.0]]), np.array([0, 1, 2]), "not finite"),
+        (np.zeros((3, 1)) + [[0], [1], [2]], np.array([0, 1, 3]), "outside the tiers"),
+        (np.zeros((3, 1)) + [[0], [1], [2]], np.array([1, 1, 1]), "distinct tiers"),
+        (np.zeros((3, 1)) + [[0], [1], [2]], np.array([0.5, 1, 1]), "integer"),
+        (np.zeros(3), np.array([0, 1, 2]), "shape"),
+    ],
+)
+def test_bad_input_is_a_clear_value_error(X, y, match):
+    with pytest.raises(InputDataError, match=match) as info:
+        OrdinalGP(3, max_iter=5).fit(X, y)
+    assert isinstance(info.value, ValueError)
+
+
+def test_use_before_fit_and_wrong_width_are_errors(fitted_gp):
+    with pytest.raises(ModelError):
+        OrdinalGP(3).predict(np.zeros((1, 2)))
+    gp, _, _ = fitted_gp
+    with pytest.raises(InputDataError, match="columns"):
+        gp.predict(np.zeros((2, 3)))
+
+
+def test_large_data_switches_to_learned_inducing_points(tier_data, fast_gp):
+    X, y = tier_data(80, 2, seed=3)
+    gp = fast_gp(max_full=40, n_inducing=12).fit(X, y)
+    assert gp.sparse and gp.state_dict()["Zu"].shape == (12, 2)
+    assert np.mean(gp.predict_proba(X).argmax(1) == y) >= 0.75
+    small = fast_gp().fit(X[:30], y[:30])
+    assert not small.sparse
+
+
+def test_state_dict_round_trip_gives_identical_predictions(fitted_gp):
+    gp, X, _ = fitted_gp
+    again = OrdinalGP.from_state_dict(gp.state_dict())
+    Xs = np.random.default_rng(2).uniform(size=(9, 2))
+    np.testing.assert_array_equal(again.predict(Xs)[0], gp.predict(Xs)[0])
+    np.testing.assert_array_equal(again.predict(Xs)[1], gp.predict(Xs)[1])
+    assert again.hyperparameters == gp.hyperparameters
+
+
+# --- an independent computation of the variational optimum --------------------------------------
+
+
+def _matern32_np(X1, X2, ls, s):
+    r = np.sqrt((((X1[:, None, :] - X2[None, :, :]) / ls) ** 2).sum(-1))
+    return s * (1 + np.sqrt(3) * r) * np.exp(-np.sqrt(3) * r)
+
+
+def _log_lik_np(y, f, C, sigma):
+    """Eqs. (1)-(3) with scipy's log_ndtr, written separately from the package's version."""
+    y, f = np.broadcast_arrays(y, f)
+    upper = np.where(y < C - 1, np.minimum(y, C - 2) + 0.5, np.inf)
+    lower = np.where(y > 0, np.maximum(y - 1, 0) + 0.5, -np.inf)
+    hi, lo = (upper - f) / sigma, (lower - f) / sigma
+    out = np.empty(f.shape)
+    top, bottom = y == C - 1, y == 0
+    out[top] = log_ndtr(-lo[top])
+    out[bottom] = log_ndtr(hi[bottom])
+    mid = ~(top | bottom)
+    h, l_ = hi[mid], lo[mid]
+    flip = l_ > 0
+    h, l_ = np.where(flip, -l_, h), np.where(flip, -h, l_)
+    out[mid] = log_ndtr(h) + np.log(-np.expm1(log_ndtr(l_) - log_ndtr(h)))
+    return out
+
+
+def test_variational_optimum_matches_an_independent_numpy_solve(tier_data):
+    """For fixed hyperparameters the ELBO has a unique maximum (log-concave likelihood). Solve it
+    in a different parametrisation (Opper and Archambeau: mean = c + K a, covariance
+    (K^-1 + diag(l^2))^-1, 2n numbers) with numpy, scipy's Gauss-Hermite nodes and BFGS."""
+    X, y = tier_data(10, 1, seed=7)
+    h = {"lengthscale": [0.3], "outputscale": 1.2, "mean": 1.0, "sigma": 0.25, "n_classes": 3}
+    gp = OrdinalGP(3, hyperparameters=h, n_restarts=1, max_iter=3000).fit(X, y)
+    n, s = len(y), h["outputscale"]
+    K = _matern32_np(X, X, np.array(h["lengthscale"]), s) + 1e-6 * s * np.eye(n)
+    Kinv = np.linalg.inv(K)
+    t, w = np.polynomial.hermite.hermgauss(30)
+
+    def neg_elbo(p):
+        a, lam = p[:n], p[n:]
+        mu = h["mean"] + K @ a
+        Sigma = np.linalg.inv(Kinv + np.diag(lam**2))
+        v = np.diag(Sigma)
+        f = mu[:, None] + np.sqrt(2 * v)[:, None] * t[None, :]
+        ell = (_log_lik_np(y[:, None], f, 3, 0.25) * w).sum() / np.sqrt(np.pi)
+        d = mu - h["mean"]
+        kl = 0.5 * (
+            np.trace(Kinv @ Sigma)
+            + d @ Kinv @ d
+            - n
+            + np.linalg.slogdet(K)[1]
+            - np.linalg.slogdet(Sigma)[1]
+        )
+        return -(ell - kl)
+
+    res = minimize(
+        neg_elbo,
+        np.concatenate([np.zeros(n), np.ones(n)]),
+        method="BFGS",
+        options={"gtol": 1e-9, "maxiter": 5000},
+    )
+    a, lam = res.x[:n], res.x[n:]
+    mu_ref = h["mean"] + K @ a
+    var_ref = np.diag(np.linalg.inv(Kinv + np.diag(lam**2)))
+    mean, var = gp.predict(X)
+    np.testing.assert_allclose(mean, mu_ref, atol=2e-4)
+    np.testing.assert_allclose(var, var_ref, rtol=2e-3, atol=1e-5)
+    assert gp.elbo == pytest.approx(-res.fun, abs=1e-5)
