@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import shutil
 import subprocess
+import sys
 import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -226,8 +227,13 @@ def write_recording(campaign_dir: str | Path, out_path: str | Path | None = None
 
 
 def open_viewer(path: Path) -> bool:
-    """Start the Rerun viewer on ``path`` in the background; ``False`` when none is installed."""
-    exe = shutil.which("rerun")
+    """Start the Rerun viewer on ``path`` in the background; ``False`` when none is installed.
+
+    The viewer is the ``rerun`` executable on ``PATH``, else the one beside this Python (the
+    ``rerun-sdk`` wheel installs it into the environment's ``bin``).
+    """
+    beside = Path(sys.executable).with_name("rerun")
+    exe = shutil.which("rerun") or (str(beside) if beside.is_file() else None)
     if exe is None:
         return False
     subprocess.Popen([exe, str(path)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
