@@ -9,6 +9,7 @@ distinct; each pick's Sobol scramble is seeded from ``(seed, s)``, so a batch is
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -45,9 +46,25 @@ class BatchResult:
     Z: np.ndarray = field(repr=False)
 
 
+DEFAULT_BELIEVER_MAX_ITER = 20
+
+
+def _with_believer_budget(model: RewardPosterior, max_iter: int | None) -> RewardPosterior:
+    """A shallow copy whose ``condition_on`` re-optimises for at most ``max_iter`` iterations
+    (``OrdinalGP(condition_max_iter=...)``; the copies it makes inherit the budget). The warm
+    start is close to the optimum: 20 iterations move the posterior by about 1e-4 at 100 points
+    (benchmarks/propose.py)."""
+    if max_iter is None or not hasattr(model, "condition_max_iter"):
+        return model
+    model = copy.copy(model)
+    model.condition_max_iter = int(max_iter)  # type: ignore[attr-defined]
+    return model
+
+
 def select_batch(model: RewardPosterior, box: SearchBox, rule: KappaRule, n: int, *,
                  seed: int = 0, options: UcbOptions | None = None,
-                 on_pick: Callable[[BatchPick], None] | None = None) -> BatchResult:
+                 on_pick: Callable[[BatchPick], None] | None = None,
+                 believer_max_iter: int | None = DEFAULT_BELIEVER_MAX_ITER) -> BatchResult:
     """Choose ``n`` points one after another (Algorithm 1, lines 2-8, labels believed).
 
     Args:
@@ -58,6 +75,7 @@ def select_batch(model: RewardPosterior, box: SearchBox, rule: KappaRule, n: int
         seed: base seed; pick ``s`` uses ``SeedSequence([seed, s])``.
         options: maximiser options (candidates, starts, minimum separation).
         on_pick: called with each pick as it is made (progress display).
+        believer_max_iter: iteration budget of each ``condition_on`` (None: the model's own).
 
     Returns:
         The picks, each inside ``box`` and ``options.min_separation`` apart from the others.
@@ -65,6 +83,7 @@ def select_batch(model: RewardPosterior, box: SearchBox, rule: KappaRule, n: int
     if n < 1:
         raise InputDataError(f"batch size must be at least 1, got {n}")
     options = options or UcbOptions()
+    model = _with_believer_budget(model, believer_max_iter)
     picks: list[BatchPick] = []
     pending = np.zeros((0, box.dim))
     for s in range(n):
