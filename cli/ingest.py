@@ -41,15 +41,18 @@ def ingest_command(
 
 
 def _print_report(r: IngestReport) -> None:
+    def say(text: str) -> None:
+        out.print(text, soft_wrap=True, markup=False)  # one item a line, at any width
+
     if r.topic_note:
-        out.print(f"topic: {r.topic_note}")
-    out.print(f"{r.n_files} file(s): {r.n_new} new, {r.n_unchanged} already in the campaign")
+        say(f"topic: {r.topic_note}")
+    say(f"{r.n_files} file(s): {r.n_new} new, {r.n_unchanged} already in the campaign")
     for eid, old, new in r.label_updates:
-        out.print(f"label updated: {eid}: {old or 'unlabelled'} -> {new}")
+        say(f"label updated: {eid}: {old or 'unlabelled'} -> {new}")
     tiers = ", ".join(f"{t}: {n}" for t, n in r.per_tier.items())
-    out.print(f"{r.n_episodes} episode(s) in {r.campaign_dir} ({tiers}; unlabelled: "
-              f"{r.n_unlabelled}; partial: {r.n_partial})")
+    say(f"{r.n_episodes} episode(s) in {r.campaign_dir} ({tiers}; unlabelled: "
+        f"{r.n_unlabelled}; partial: {r.n_partial})")
     if r.worst_rmse is not None:
-        out.print(f"worst reconstruction RMSE: {r.worst_rmse[1]:.4g} ({r.worst_rmse[0]})")
+        say(f"worst reconstruction RMSE: {r.worst_rmse[1]:.4g} ({r.worst_rmse[0]})")
     if not r.written:
-        out.print("nothing changed")
+        say("nothing changed")

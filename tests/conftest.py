@@ -9,7 +9,10 @@ import pytest
 REPO_ROOT = Path(__file__).resolve().parent.parent
 
 # Fixture modules of each area (factories, as LeRobot's tests/fixtures/).
-pytest_plugins: list[str] = ["tests.fixtures.propose", "tests.fixtures.model", "tests.fixtures.view"]
+pytest_plugins: list[str] = [
+    "tests.fixtures.propose", "tests.fixtures.model", "tests.fixtures.ingest",
+    "tests.fixtures.view",
+]
 
 
 @pytest.fixture(scope="session")

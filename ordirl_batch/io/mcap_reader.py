@@ -90,6 +90,9 @@ def choose_topic(
     if topic is not None:
         match = [t for t in topics if t.topic == topic]
         if not match:
+            if not any(t.schema_name in SUPPORTED_SCHEMAS for t in topics):
+                raise McapInputError(f"no joint-state or pose topic; topics found: {found} "
+                                     f"(looking for {topic!r})", path)
             raise McapInputError(f"topic {topic!r} not in file; topics found: {found}", path)
         if match[0].schema_name not in SUPPORTED_SCHEMAS:
             raise McapInputError(f"topic {topic!r} has schema {match[0].schema_name!r}; supported: "

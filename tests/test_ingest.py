@@ -1,0 +1,136 @@
+"""The ingest stage: round trip, re-ingest, append, label updates, joints by name, metadata."""
+
+from __future__ import annotations
+
+import shutil
+
+import numpy as np
+import pytest
+
+from ordirl_batch import promp
+from ordirl_batch.campaign import Campaign, tier_index
+from ordirl_batch.constants import POSE_CHANNELS
+from ordirl_batch.errors import CampaignError, McapInputError
+from ordirl_batch.ingest import IngestConfig, ingest
+from tests.fixtures.ingest import JOINTS, motion, snapshot, write_labels
+
+FAST = dict(workers=1, progress=False)
+
+
+def test_round_trip_known_trajectory(make_episode, tmp_path):
+    B, d, T = 8, 3, 400
+    rng = np.random.default_rng(5)
+    W_true = rng.normal(size=(1, d * B))
+    Y = promp.trajectory(W_true, B, d, n_steps=T)[0]
+    Y[:, 0] += np.linspace(0.0, 2.0, T)  # keeps the speed > 0 everywhere: nothing trimmed
+    path = make_episode("known", positions=Y, rate=250.0)
+    report = ingest([path], None, tmp_path / "c",
+                    IngestConfig(n_basis=B, n_phase=200, rel_threshold=0.0, **FAST))
+    assert report.n_new == 1 and report.n_unlabelled == 1
+    camp = Campaign(tmp_path / "c")
+    m, df = camp.read_manifest(), camp.read_dataset()
+    assert m.channels == JOINTS and m.n_basis == B and m.n_phase == 200
+    row = df.row(0, named=True)
+    assert row["n_samples"] == T and row["duration_s"] == pytest.approx((T - 1) / 250.0)
+    W = np.asarray(row["weights"])
+    Y_hat = promp.trajectory(W, B, d, n_steps=T)[0]  # weights -> trajectory at the demo's rate
+    Y_lin = Y.copy()
+    Y_lin[:, 0] -= np.linspace(0.0, 2.0, T)
+    W_lin = promp.fit_weights(Y_lin, B)[0] + promp.fit_weights(Y - Y_lin, B)[0]
+    assert np.sqrt(np.mean((Y_hat - Y) ** 2)) < 0.02 * np.ptp(Y)
+    np.testing.assert_allclose(W, W_lin, atol=0.05)
+    assert row["recon_rmse"] < 0.02 * np.ptp(Y)
+    np.testing.assert_allclose(row["pos_min"], Y.min(axis=0))
+    np.testing.assert_allclose(row["pos_max"], Y.max(axis=0))
+    assert row["sha256"] and row["partial"] is False and row["iteration"] == 0
+
+
+def test_reingest_append_label_update_and_changed_file(make_logs, make_episode, tmp_path):
+    logs = make_logs(5)
+    camp = tmp_path / "camp"
+    r1 = ingest([logs], logs / "labels.csv", camp, IngestConfig(**FAST))
+    assert r1.n_new == 5 and r1.per_tier == {"0": 2, "1": 2, "2": 1}
+    df1 = Campaign(camp).read_dataset()
+    before = snapshot(camp)
+    r2 = ingest([logs], logs / "labels.csv", camp, IngestConfig(**FAST))
+    assert not r2.written and r2.n_unchanged == 5 and snapshot(camp) == before
+
+    make_episode("ep_05", logs, seed=9)  # append one, relabel one
+    write_labels(logs / "labels.csv", {"ep_00": 2, "ep_05": 1})
+    r3 = ingest([logs], logs / "labels.csv", camp, IngestConfig(**FAST))
+    assert r3.n_new == 1 and r3.label_updates == (("ep_00", "0", "2"),)
+    df = Campaign(camp).read_dataset()
+    assert df["episode_id"].to_list() == [f"ep_{i:02d}" for i in range(6)]
+    assert tier_index(df) == [2, 1, 2, 0, 1, 1]  # labels absent from the new table are kept
+    keep = ["episode_id", "sha256", "weights", "recon_rmse", "duration_s"]
+    assert df.head(5).select(keep).equals(df1.select(keep))  # existing rows are not refitted
+
+    make_episode("ep_01", logs, seed=42)  # same id, other contents
+    before = snapshot(camp)
+    with pytest.raises(CampaignError, match="contents changed under the existing episode id "
+                                            "'ep_01'"):
+        ingest([logs], logs / "labels.csv", camp, IngestConfig(**FAST))
+    assert snapshot(camp) == before
+
+
+def test_joints_matched_by_name_and_set_checked(make_episode, tmp_path):
+    t_ns, Y = motion(200, seed=1)
+    a = make_episode("a", positions=Y, t_ns=t_ns)
+    perm = [2, 0, 1]
+    b = make_episode("b", positions=Y[:, perm], t_ns=t_ns, joints=[JOINTS[i] for i in perm])
+    ingest([a, b], None, tmp_path / "c", IngestConfig(**FAST))
+    df = Campaign(tmp_path / "c").read_dataset()
+    np.testing.assert_allclose(df["weights"][0].to_numpy(), df["weights"][1].to_numpy())
+    np.testing.assert_allclose(df["pos_max"][0].to_numpy(), df["pos_max"][1].to_numpy())
+    c = make_episode("c", positions=Y, t_ns=t_ns, joints=["j1", "j2", "elbow"])
+    with pytest.raises(McapInputError, match=r"missing \['j3'\], extra \['elbow'\]"):
+        ingest([c], None, tmp_path / "c", IngestConfig(**FAST))
+
+
+def test_metadata_records_label_and_iteration(make_episode, tmp_path):
+    a = make_episode("a", metadata={"ordirl.label": {"tier": "good", "rater": "robot"}})
+    b = make_episode("b", seed=2, metadata={"ordirl.proposal": {"iteration": "3", "mu": "0.1"}})
+    c = make_episode("c", seed=3)
+    r = ingest([a, b, c], None, tmp_path / "c",
+               IngestConfig(tiers=("bad", "medium", "good"), **FAST))
+    df = Campaign(tmp_path / "c").read_dataset()
+    assert df["tier"].to_list() == ["good", None, None] and df["rater"][0] == "robot"
+    assert df["iteration"].to_list() == [0, 3, 0]
+    assert r.n_unlabelled == 2 and r.per_tier["good"] == 1
+
+
+def test_pose_topic_and_tiers_fixed_by_campaign(make_episode, tmp_path):
+    t_ns, Y = motion(150)
+    n = len(t_ns)
+    ang = np.linspace(0.0, 1.0, n)
+    q = np.stack([np.zeros(n), np.zeros(n), np.sin(ang / 2), np.cos(ang / 2)], 1)
+    q[::7] *= -1  # sign flips in the recording
+    p = make_episode("p", positions=Y, t_ns=t_ns, poses=np.hstack([Y, q]))
+    ingest([p], None, tmp_path / "c", IngestConfig(topic="/ee_pose", **FAST))
+    m = Campaign(tmp_path / "c").read_manifest()
+    assert m.channels == POSE_CHANNELS and m.schema_name == "foxglove.PoseInFrame"
+    assert Campaign(tmp_path / "c").read_dataset()["recon_rmse"][0] < 1e-2
+    with pytest.raises(CampaignError, match="campaign has tiers"):
+        ingest([p], None, tmp_path / "c", IngestConfig(n_tiers=4, **FAST))
+
+
+def test_dtw_alignment_and_pool_give_the_same_rows(make_logs, tmp_path):
+    logs = make_logs(8)
+    one = ingest([logs], logs / "labels.csv", tmp_path / "a", IngestConfig(align="dtw", **FAST))
+    two = ingest([logs], logs / "labels.csv", tmp_path / "b",
+                 IngestConfig(align="dtw", workers=2, progress=False))
+    assert one.n_new == two.n_new == 8
+    da, db = Campaign(tmp_path / "a").read_dataset(), Campaign(tmp_path / "b").read_dataset()
+    assert Campaign(tmp_path / "a").read_manifest().align == "dtw"
+    assert da.drop("source").equals(db.drop("source"))
+
+
+def test_shipped_sample_logs(sample_logs_dir, tmp_path):
+    logs = tmp_path / "logs"
+    shutil.copytree(sample_logs_dir, logs)
+    n_files = len(list(logs.glob("*.mcap")))
+    assert n_files >= 15
+    r = ingest([logs], logs / "labels.csv", tmp_path / "c", IngestConfig(**FAST))
+    assert r.n_episodes == n_files and r.n_partial == 0
+    assert sum(1 for n in r.per_tier.values() if n) >= 2
+    assert r.worst_rmse[1] < 0.05
