@@ -1,0 +1,191 @@
+"""Benchmarks of the propose stage (issue 4). Run: ``.venv/bin/python benchmarks/propose.py``.
+
+Parts (``--part``, default all):
+
+* ``timing``: whole-command time of one ``ordirl propose`` (a fresh process, as a user runs it)
+  on campaigns of 20, 100 and 500 episodes (synthetic 3-joint demos of the Sec. IV-B via-point
+  task, ingested and fitted with the real commands), beside the time of the batch selection alone.
+* ``reward``: Sec. IV-A toy task (one latent dimension, the pitch): mean true reward of an exploit
+  batch (kappa = 2) against a batch of 5 uniform random points of the same search box.
+* ``lambda``: the default of ``--lambda``: explore batches for lambda in 0.05..0.45 on the same
+  task, two rounds of 5 labelled by the true tiers, then the reward RMSE of the refitted model
+  over the pitch range (tier scale), beside exploit and random batches.
+
+Figures are printed; ``--seeds`` sets the number of seeds (10 by default).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+GP_OPTS = dict(n_restarts=1, max_iter=200)  # the benchmark refits often: one start each
+
+
+def mean_ci(v) -> str:
+    from scipy.stats import t
+
+    v = np.asarray(v, dtype=np.float64)
+    half = 0.0 if v.size < 2 else t.ppf(0.975, v.size - 1) * v.std(ddof=1) / np.sqrt(v.size)
+    return f"{v.mean():+.3f} ± {half:.3f}"
+
+
+# --- Sec. IV-A toy task ------------------------------------------------------------------------
+
+def _toy_round(task, X, y, arm, seed, lambda_=0.2):
+    """One batch of 5 for ``arm`` ('exploit', 'random', or a lambda for explore)."""
+    from ordirl_batch import OrdinalGP
+    from ordirl_batch.acquisition.batch import select_batch
+    from ordirl_batch.acquisition.box import SearchBox
+    from ordirl_batch.acquisition.kappa import FixedKappa, VariableKappa
+
+    box = SearchBox.from_points(X)
+    if arm == "random":
+        Z = np.random.default_rng([seed, len(X)]).uniform(box.lower, box.upper, size=(5, 1))
+        return np.clip(Z, task.lower, task.upper)
+    gp = OrdinalGP(task.n_tiers, seed=seed, **GP_OPTS).fit(X, y)
+    rule = FixedKappa(2.0) if arm == "exploit" else VariableKappa(X, box, float(arm))
+    Z = select_batch(gp, box, rule, 5, seed=seed).Z
+    return np.clip(Z, task.lower, task.upper)  # the margin may step past the physical range
+
+
+def part_reward(seeds: int) -> dict:
+    from ordirl_batch.tasks.projectile import ProjectileTask
+
+    task = ProjectileTask()
+    out = {"exploit": [], "random": []}
+    for s in range(seeds):
+        X = task.sample(20, np.random.default_rng(s))
+        y = task.tiers(X)
+        for arm in out:
+            out[arm].append(float(task.reward(_toy_round(task, X, y, arm, s)).mean()))
+    print("\n[reward] Sec. IV-A, 20 demos, 3 tiers: mean true reward of a batch of 5 "
+          f"(minus landing error, m; {seeds} seeds, mean ± 95% CI)")
+    for arm, v in out.items():
+        print(f"  {arm:8s} {mean_ci(v)}")
+    diff = np.array(out["exploit"]) - np.array(out["random"])
+    print(f"  exploit - random: {mean_ci(diff)}; exploit better in "
+          f"{int(np.sum(diff > 0))}/{seeds} seeds")
+    return out
+
+
+def part_lambda(seeds: int, rounds: int = 2) -> dict:
+    from ordirl_batch import OrdinalGP
+    from ordirl_batch.tasks.projectile import ProjectileTask
+
+    task = ProjectileTask()
+    grid = np.linspace(task.lower, task.upper, 200)[:, None]
+    truth = task.reward_tier_scale(grid)
+    arms = [0.05, 0.1, 0.2, 0.3, 0.45, "exploit", "random"]
+    out = {str(a): [] for a in arms}
+    t0 = time.perf_counter()
+    for s in range(seeds):
+        X0 = task.sample(20, np.random.default_rng(s))
+        for arm in arms:
+            X, y = X0.copy(), task.tiers(X0)
+            for _ in range(rounds):
+                Z = _toy_round(task, X, y, arm, s)
+                X, y = np.vstack([X, Z]), np.concatenate([y, task.tiers(Z)])
+            gp = OrdinalGP(task.n_tiers, seed=s, **GP_OPTS).fit(X, y)
+            mean, _ = gp.predict(grid)
+            out[str(arm)].append(float(np.sqrt(np.mean((mean - truth) ** 2))))
+    print(f"\n[lambda] Sec. IV-A: reward RMSE (tier scale) after {rounds} batches of 5 "
+          f"(20 demos, {seeds} seeds, mean ± 95% CI; {time.perf_counter() - t0:.0f} s)")
+    for arm in arms:
+        label = f"explore lambda={arm}" if isinstance(arm, float) else arm
+        print(f"  {label:22s} {mean_ci(out[str(arm)])}")
+    return out
+
+
+# --- whole-command timing ------------------------------------------------------------------------
+
+def _make_campaign(root: Path, n: int, seed: int = 0) -> None:
+    """``n`` via-point demos (3 joints, 2 s at 100 Hz with still ends) -> ingest -> fit."""
+    from ordirl_batch.io.mcap_writer import write_episode
+    from ordirl_batch.tasks.via_points import ViaPointTask
+
+    task = ViaPointTask()
+    rng = np.random.default_rng(seed)
+    Y = task.sample(n, rng)  # (n, T, 3)
+    tiers = task.tiers(Y)
+    logs = root / "logs"
+    logs.mkdir(parents=True)
+    T = Y.shape[1]
+    hold = 20
+    for i in range(n):
+        pos = np.vstack([np.repeat(Y[i, :1], hold, 0), Y[i], np.repeat(Y[i, -1:], hold, 0)])
+        t_ns = (np.arange(T + 2 * hold) * 1e7).astype(np.int64)
+        write_episode(logs / f"demo_{i:03d}.mcap", t_ns, pos, ["j1", "j2", "j3"])
+    (logs / "labels.csv").write_text("episode_id,tier\n" + "".join(
+        f"demo_{i:03d},{int(k)}\n" for i, k in enumerate(tiers)))
+    env = os.environ | {"OMP_NUM_THREADS": "2"}
+    ordirl = str(ROOT / ".venv" / "bin" / "ordirl")
+    camp = str(root / "camp")
+    for cmd in ([ordirl, "ingest", str(logs), "--labels", str(logs / "labels.csv"),
+                 "--campaign", camp], [ordirl, "fit", "--campaign", camp]):
+        subprocess.run(cmd, check=True, env=env, capture_output=True)
+
+
+def part_timing(sizes=(20, 100, 500)) -> dict:
+    out = {}
+    ordirl = str(ROOT / ".venv" / "bin" / "ordirl")
+    print("\n[timing] one `ordirl propose` (batch of 5, exploit and explore), whole command, "
+          "fresh process")
+    for n in sizes:
+        with tempfile.TemporaryDirectory() as tmp:
+            t0 = time.perf_counter()
+            _make_campaign(Path(tmp), n)
+            setup = time.perf_counter() - t0
+            row = {}
+            for mode in ("exploit", "explore"):
+                t0 = time.perf_counter()
+                res = subprocess.run([ordirl, "propose", "--campaign", str(Path(tmp) / "camp"),
+                                      "--mode", mode], capture_output=True, text=True)
+                row[mode] = time.perf_counter() - t0
+                if res.returncode != 0:
+                    raise SystemExit(f"propose failed: {res.stderr}")
+            t0 = time.perf_counter()
+            subprocess.run([sys.executable, "-c", "import ordirl_batch.propose.stage, torch"],
+                           check=True)
+            row["import_only"] = time.perf_counter() - t0
+            out[n] = row
+            print(f"  {n:4d} episodes: exploit {row['exploit']:.2f} s, explore "
+                  f"{row['explore']:.2f} s (python + imports alone {row['import_only']:.2f} s; "
+                  f"campaign set-up {setup:.0f} s)")
+    print("  target: < 5 s whole command at 100 episodes")
+    return out
+
+
+def main(argv=None) -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--part", choices=["all", "timing", "reward", "lambda"], default="all")
+    p.add_argument("--seeds", type=int, default=10)
+    p.add_argument("--json", type=Path, help="also write the figures to this JSON file")
+    args = p.parse_args(argv)
+    import torch
+
+    torch.set_num_threads(1)
+    results = {}
+    if args.part in ("all", "timing"):
+        results["timing"] = part_timing()
+    if args.part in ("all", "reward"):
+        results["reward"] = part_reward(args.seeds)
+    if args.part in ("all", "lambda"):
+        results["lambda"] = part_lambda(args.seeds)
+    if args.json:
+        args.json.write_text(json.dumps(results, indent=2) + "\n")
+
+
+if __name__ == "__main__":
+    main()
