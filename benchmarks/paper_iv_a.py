@@ -171,10 +171,10 @@ def main(argv: Sequence[str] | None = None) -> dict:
     name = "paper_iv_a" + ("" if args.alpha == ProjectileTask.alpha else f"_alpha{args.alpha}")
     name += "_quick" if args.quick else ""
     task = ProjectileTask(alpha=args.alpha, n_tiers=3)
-    n_added = 3 if args.quick else N_ADDED
+    n_added = 2 if args.quick else N_ADDED
     # One hyperparameter start per refit (at the paper's initialisation) keeps 2 x 10 x seeds
     # refits within minutes; the model's default is 3.
-    model_kw = {"n_restarts": 1, "max_iter": 60} if args.quick else {"n_restarts": 1}
+    model_kw = {"n_restarts": 1, "max_iter": 30} if args.quick else {"n_restarts": 1}
     ucb = UcbOptions(n_candidates=64, n_starts=2, maxiter=20) if args.quick else UcbOptions()
     snapshot_step = min(4, n_added - 1)
     t0 = time.perf_counter()

@@ -59,7 +59,7 @@ def fit_all(X: np.ndarray, y: np.ndarray, grid: np.ndarray, seed: int,
     """Every method's (mean, var) on ``grid (m, 1)`` after fitting ``X (n, 1)``, ``y (n,)``."""
     from ordirl_batch import OrdinalGP
 
-    ord_kw = {"n_restarts": 1, "max_iter": 60} if quick else {}
+    ord_kw = {"n_restarts": 1, "max_iter": 40} if quick else {}
     ordgp = OrdinalGP(3, sigma=0.25, seed=seed, **ord_kw).fit(X, y)
     hyp = ordgp.hyperparameters
     out = {"ordirl": ordgp.predict(grid),
