@@ -11,7 +11,7 @@ REPO_ROOT = Path(__file__).resolve().parent.parent
 # Fixture modules of each area (factories, as LeRobot's tests/fixtures/).
 pytest_plugins: list[str] = [
     "tests.fixtures.propose", "tests.fixtures.model", "tests.fixtures.ingest",
-    "tests.fixtures.view",
+    "tests.fixtures.view", "tests.fixtures.sim",
 ]
 
 

@@ -12,14 +12,33 @@ physics rate (``SIM_RATE_HZ``), tracked by pybullet's joint position motors with
 
 from __future__ import annotations
 
+import ctypes
 import functools
+import os
 from pathlib import Path
 
 import numpy as np
-import pybullet as p
 import pybullet_data
 
 from ordirl_batch.errors import InputDataError
+
+
+def _import_pybullet_quietly():
+    """Import pybullet without its "pybullet build time" line on stdout (C printf at import)."""
+    saved, devnull = os.dup(1), os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, 1)
+        import pybullet
+
+        ctypes.CDLL(None).fflush(None)
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
+        os.close(devnull)
+    return pybullet
+
+
+p = _import_pybullet_quietly()
 
 ARM_URDF = Path(pybullet_data.getDataPath()) / "kuka_iiwa" / "model.urdf"
 TABLE_URDF = Path(pybullet_data.getDataPath()) / "table" / "table.urdf"
@@ -155,6 +174,11 @@ class Arm:
                 rec_pose.append(self._ee())
             p.stepSimulation(physicsClientId=self._c)
         return np.array(rec_t), np.array(rec_q), np.array(rec_pose)
+
+
+def down_quaternion(yaw: float = 0.0) -> np.ndarray:
+    """The gripper pointing down, turned by ``yaw`` about the vertical: shape (4,), x,y,z,w."""
+    return np.array(p.getQuaternionFromEuler([np.pi, 0.0, float(yaw)]))
 
 
 def _check_q(q: np.ndarray) -> np.ndarray:
