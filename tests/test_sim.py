@@ -153,7 +153,7 @@ def test_an_obviously_good_and_obviously_bad_execution_on_the_arm():
 # --- recorded demonstrations -----------------------------------------------------------------
 def test_demos_are_real_mcap_with_joint_states_poses_and_the_hidden_truth(sim_demos_dir):
     files = sorted(sim_demos_dir.glob("*.mcap"))
-    assert [f.stem for f in files] == [f"demo_{i:03d}" for i in range(5)]
+    assert [f.stem for f in files] == [f"demo_{i:02d}" for i in range(5)]
     topics = {t.topic: t.schema_name for t in list_topics(files[0])}
     assert topics == {"/joint_states": JOINT_STATE_SCHEMA, DEFAULT_POSE_TOPIC: FOXGLOVE_POSE_SCHEMA}
     raw = read_episode(files[0])
@@ -162,7 +162,7 @@ def test_demos_are_real_mcap_with_joint_states_poses_and_the_hidden_truth(sim_de
     assert 4.5 <= raw.t[-1] <= 6.5
     truth = read_truth(sim_demos_dir / "truth.csv")
     sim = raw.metadata[SIM_METADATA]
-    assert float(sim["true_reward"]) == pytest.approx(truth["demo_000"], abs=1e-6)
+    assert float(sim["true_reward"]) == pytest.approx(truth["demo_00"], abs=1e-6)
     with open(sim_demos_dir / "labels.csv", newline="") as f:
         rows = list(csv.DictReader(f))
     assert [r["episode_id"] for r in rows] == [f.stem for f in files]
@@ -175,15 +175,15 @@ def test_demos_are_real_mcap_with_joint_states_poses_and_the_hidden_truth(sim_de
 def test_demos_are_deterministic_for_a_seed(tmp_path):
     make_demos(DemoConfig(n=2, seed=7, n_bad=1), tmp_path / "a")
     make_demos(DemoConfig(n=2, seed=7, n_bad=1), tmp_path)
-    for name in ("demo_000", "demo_001"):
+    for name in ("demo_00", "demo_01"):
         a = read_episode(tmp_path / "a" / f"{name}.mcap")
         b = read_episode(tmp_path / f"{name}.mcap")
         np.testing.assert_array_equal(a.positions, b.positions)
         np.testing.assert_array_equal(a.t, b.t)
     other = tmp_path / "other"
     make_demos(DemoConfig(n=1, seed=8, n_bad=0), other)
-    assert read_truth(other / "truth.csv")["demo_000"] != read_truth(tmp_path / "truth.csv")[
-        "demo_000"]
+    assert read_truth(other / "truth.csv")["demo_00"] != read_truth(tmp_path / "truth.csv")[
+        "demo_00"]
 
 
 def test_demo_config_checks_itself():

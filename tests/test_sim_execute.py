@@ -96,7 +96,7 @@ def test_cli_sim_demos_and_execute(proposals_dir, tmp_path):
     assert res.exit_code == 0, res.output
     assert "2 episodes" in res.stdout
     assert sorted(p.name for p in (tmp_path / "d").iterdir()) == [
-        "demo_000.mcap", "demo_001.mcap", "labels.csv", "truth.csv"]
+        "demo_00.mcap", "demo_01.mcap", "labels.csv", "truth.csv"]
     res = runner.invoke(app, ["sim", "execute", str(proposals_dir), "--out", str(tmp_path / "e"),
                               "--noise-var", "0.25", "--seed", "1"])
     assert res.exit_code == 0, res.output

@@ -24,15 +24,15 @@ from ordirl_batch.errors import InputDataError
 
 
 def _import_pybullet_quietly():
-    """Import pybullet without its "pybullet build time" line on stdout (C printf at import)."""
-    saved, devnull = os.dup(1), os.open(os.devnull, os.O_WRONLY)
+    """Import pybullet without its "pybullet build time" line (a C printf to stderr at import)."""
+    saved, devnull = os.dup(2), os.open(os.devnull, os.O_WRONLY)
     try:
-        os.dup2(devnull, 1)
+        os.dup2(devnull, 2)
         import pybullet
 
         ctypes.CDLL(None).fflush(None)
     finally:
-        os.dup2(saved, 1)
+        os.dup2(saved, 2)
         os.close(saved)
         os.close(devnull)
     return pybullet

@@ -98,18 +98,19 @@ def demo_path(rng: np.random.Generator, cfg: DemoConfig, kind: str | None) -> tu
 
 def make_demos(cfg: DemoConfig, out_dir: str | Path,
                on_episode: Callable[[Rollout], None] | None = None) -> list[Rollout]:
-    """Record ``cfg.n`` demonstrations ``demo_000.mcap ...`` plus labels.csv and truth.csv."""
+    """Record ``cfg.n`` demonstrations ``demo_00.mcap ...`` plus labels.csv and truth.csv."""
     out = Path(out_dir)
     rng = np.random.default_rng(cfg.seed)
     bad = set(rng.choice(cfg.n, size=cfg.n_bad, replace=False).tolist())
     kinds = {i: BAD_KINDS[k % len(BAD_KINDS)] for k, i in enumerate(sorted(bad))}
+    width = max(2, len(str(cfg.n - 1)))
     rollouts = []
     with Arm() as arm:
         for i in range(cfg.n):
             ep_rng = np.random.default_rng([cfg.seed, i])
             t, poses = demo_path(ep_rng, cfg, kinds.get(i))
             q = arm.ik(poses)
-            ro = rollout(arm, f"demo_{i:03d}", t, q, cfg.task, cfg.teacher)
+            ro = rollout(arm, f"demo_{i:0{width}d}", t, q, cfg.task, cfg.teacher)
             write_rollout(out / f"{ro.episode_id}.mcap", ro, cfg.task, cfg.teacher, i)
             rollouts.append(ro)
             if on_episode is not None:
