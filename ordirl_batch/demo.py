@@ -1,0 +1,163 @@
+"""``ordirl demo``: a whole simulated campaign, closed loop (Sec. IV-C, Table II).
+
+From the shipped sample logs: ingest the demonstrations, then per iteration fit the model,
+propose a batch (UCB, exploit kappa = 2 by default), execute it on the simulated arm, let the
+simulated teacher label it, and ingest the executions. The result is the Table II analogue: the
+mean tier +- std of each iteration (iteration 0: the demonstrations) with the hidden true reward
+beside it, and the Rerun recording of the campaign.
+
+Layout inside the campaign directory, besides what the stages write:
+``executions/iter_XXX/`` (the executed recordings, ``labels.csv``, ``truth.csv``) and
+``demo_table.json`` (the rows of the table).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ordirl_batch import atomic
+from ordirl_batch.constants import RECORDING_FILE
+from ordirl_batch.errors import CampaignError, InputDataError
+from ordirl_batch.sim.fold_task import FoldTask
+from ordirl_batch.sim.rollout import LABELS_FILE, TRUTH_FILE
+from ordirl_batch.sim.teacher import Teacher
+
+SAMPLE_LOGS = Path(__file__).resolve().parent.parent / "sample_logs"
+EXECUTIONS_DIR = "executions"
+TABLE_FILE = "demo_table.json"
+
+
+@dataclass(frozen=True)
+class DemoRunConfig:
+    """Options of one simulated campaign.
+
+    Attributes:
+        iterations: proposal batches to run (Table II has 4).
+        seed: seeds the fit, the proposals and the teacher's noise.
+        n: proposals per batch (Sec. IV-C: 5).
+        mode: ``exploit`` (kappa = 2) or ``explore`` (Eq. 8).
+        logs: folder of demonstrations with ``labels.csv`` and ``truth.csv``.
+        teacher: how the simulated teacher grades executions.
+        fit_options, propose_options: extra fields of ``FitConfig`` / ``ProposeConfig`` (a
+            smaller optimiser budget in tests, say).
+        recording: write the Rerun recording at the end (after a final fit).
+        progress: show progress bars of the stages.
+    """
+
+    iterations: int = 4
+    seed: int = 0
+    n: int = 5
+    mode: str = "exploit"
+    logs: Path = SAMPLE_LOGS
+    teacher: Teacher = field(default_factory=Teacher)
+    fit_options: Mapping[str, Any] = field(default_factory=dict)
+    propose_options: Mapping[str, Any] = field(default_factory=dict)
+    recording: bool = True
+    progress: bool = False
+
+    def __post_init__(self) -> None:
+        if self.iterations < 0:
+            raise InputDataError(f"--iterations must be >= 0, got {self.iterations}")
+        object.__setattr__(self, "logs", Path(self.logs))
+        for name in (LABELS_FILE, TRUTH_FILE):
+            if not (self.logs / name).is_file():
+                raise InputDataError(f"the demonstrations folder has no {name} (make it with "
+                                     "`ordirl sim demos`)", self.logs)
+
+    @property
+    def task(self) -> FoldTask:
+        return FoldTask(n_tiers=self.teacher.n_tiers)
+
+
+@dataclass(frozen=True)
+class IterationRow:
+    """One column of Table II: the episodes of one iteration, their tiers and true rewards."""
+
+    iteration: int
+    n: int
+    mean_tier: float
+    std_tier: float  # population std, as Table II (1, 1, 1, 1, 2 -> 1.20 +- 0.40)
+    mean_reward: float
+    std_reward: float
+    n_top: int  # episodes in the top tier
+
+    @classmethod
+    def of(cls, iteration: int, tiers: np.ndarray, rewards: np.ndarray,
+           n_tiers: int) -> IterationRow:
+        t, r = np.asarray(tiers, dtype=np.float64), np.asarray(rewards, dtype=np.float64)
+        return cls(iteration, int(t.size), float(t.mean()), float(t.std()), float(r.mean()),
+                   float(r.std()), int(np.sum(t == n_tiers - 1)))
+
+
+@dataclass(frozen=True)
+class DemoReport:
+    campaign: Path
+    rows: tuple[IterationRow, ...]
+    recording: Path | None
+    elapsed_s: float
+    note: str | None = None
+
+
+def _rows_from(folder: Path, n_tiers: int, iteration: int) -> IterationRow:
+    import csv
+
+    with open(folder / TRUTH_FILE, newline="") as f:
+        rows = list(csv.DictReader(f))
+    return IterationRow.of(iteration, np.array([int(r["tier"]) for r in rows]),
+                           np.array([float(r["true_reward"]) for r in rows]), n_tiers)
+
+
+def run_demo(campaign_dir: str | Path, config: DemoRunConfig | None = None,
+             on_step: Callable[[str], None] | None = None) -> DemoReport:
+    """Run the closed loop into a new ``campaign_dir``; returns the Table II analogue."""
+    from ordirl_batch.ingest.config import IngestConfig
+    from ordirl_batch.ingest.stage import ingest
+    from ordirl_batch.model.stage import FitConfig, fit_campaign
+    from ordirl_batch.propose.config import ProposeConfig
+    from ordirl_batch.propose.stage import propose
+    from ordirl_batch.sim.execute import execute_proposals
+
+    config = config or DemoRunConfig()
+    step = on_step or (lambda _: None)
+    root = Path(campaign_dir)
+    if root.exists() and any(root.iterdir()):
+        raise CampaignError("campaign directory exists and is not empty; `ordirl demo` starts "
+                            "a new campaign (remove it or choose another --campaign)", root)
+    t0 = time.perf_counter()
+    n_tiers = config.teacher.n_tiers
+    ingest_cfg = IngestConfig(workers=1, progress=False)
+    step("ingest the demonstrations")
+    ingest([config.logs], config.logs / LABELS_FILE, root, ingest_cfg)
+    rows = [_rows_from(config.logs, n_tiers, 0)]
+    teacher = config.teacher
+    for it in range(1, config.iterations + 1):
+        step(f"iteration {it}: fit")
+        fit_campaign(root, FitConfig(seed=config.seed, **dict(config.fit_options)))
+        step(f"iteration {it}: propose {config.n}")
+        report = propose(root, ProposeConfig(mode=config.mode, n=config.n,
+                                             seed=config.seed * 1000 + it, progress=False,
+                                             **dict(config.propose_options)))
+        step(f"iteration {it}: execute and label")
+        out = root / EXECUTIONS_DIR / f"iter_{report.iteration:03d}"
+        labels = execute_proposals(report.directory, out, task=config.task, teacher=teacher)
+        ingest([out], labels, root, ingest_cfg)
+        rows.append(_rows_from(out, n_tiers, report.iteration))
+    recording, note = None, None
+    if config.recording and config.iterations > 0:
+        try:
+            from ordirl_batch.view.recording import write_recording
+        except ImportError:  # pragma: no cover - the view stage is optional
+            note = "no recording: ordirl_batch.view is not installed"
+        else:
+            step("fit on all episodes and write the Rerun recording")
+            fit_campaign(root, FitConfig(seed=config.seed, **dict(config.fit_options)))
+            recording = write_recording(root, root / RECORDING_FILE)
+    atomic.write_json(root / TABLE_FILE, {"rows": [asdict(r) for r in rows],
+                                          "seed": config.seed, "mode": config.mode})
+    return DemoReport(root, tuple(rows), recording, time.perf_counter() - t0, note)
