@@ -20,6 +20,8 @@ from cli import ingest as _ingest  # noqa: E402
 app.command("ingest")(_ingest.ingest_command)
 from cli import sim as _sim  # noqa: E402
 app.add_typer(_sim.app, name="sim")
+from cli import demo as _demo  # noqa: E402
+app.command("demo")(_demo.demo)
 from cli import propose as _propose  # noqa: E402
 app.command("propose")(_propose.propose_command)
 from cli import status as _status  # noqa: E402
