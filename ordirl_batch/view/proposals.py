@@ -24,6 +24,7 @@ import rerun as rr
 
 from ordirl_batch.acquisition.box import SearchBox
 from ordirl_batch.acquisition.kappa import FixedKappa, VariableKappa
+from ordirl_batch.acquisition.ucb import ucb_values
 from ordirl_batch.view import style
 from ordirl_batch.view.grid import Slice, make_slices
 from ordirl_batch.view.latent import plot_coordinates
@@ -50,13 +51,6 @@ def kappa_rule(batch: ProposalBatch, samples: np.ndarray) -> FixedKappa | Variab
     return VariableKappa(samples, SearchBox(batch.lower, batch.upper), float(batch.lambda_))
 
 
-def ucb(reward, rule, Z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``UCB(z) = mu(z) + kappa(z) sigma(z)`` (Eq. 4) and ``kappa(z)`` at ``Z (m, q)``."""
-    mean, var = reward.predict(Z)
-    kappa = rule.value_and_grad(Z)[0]
-    return mean + kappa * np.sqrt(np.maximum(var, 0.0)), kappa  # Eq. (4)
-
-
 def acquisition_surface(batch: ProposalBatch, model, samples: np.ndarray, dims: tuple[int, ...],
                         grid_size: int) -> tuple[list[Surface] | None, str]:
     """The first pick's surface over the batch's search box, sliced through that pick.
@@ -70,27 +64,28 @@ def acquisition_surface(batch: ProposalBatch, model, samples: np.ndarray, dims: 
                       f"{model.model_hash[:12]}: its surface is not the saved model's")
     rule = kappa_rule(batch, samples)
     z0 = batch.z[:1]
-    check = float(ucb(model.reward, rule, z0)[0][0])
+    check = float(ucb_values(model.reward, z0, rule)[0][0])
     if not np.isclose(check, batch.ucb[0], rtol=UCB_RTOL, atol=UCB_RTOL):
         return None, (f"the saved model gives UCB {check:.6g} at the first pick, the manifest "
                       f"{batch.ucb[0]:.6g}: surface not drawn")
     out = []
     for s in make_slices(batch.lower, batch.upper, batch.z[0], dims, grid_size):
-        u, k = ucb(model.reward, rule, s.points)
+        u, _, _, k = ucb_values(model.reward, s.points, rule)  # Eq. (4)
         out.append(Surface(s, s.to_image(u), s.to_image(k)))
     return out, f"first pick's UCB reproduced ({check:.6g})"
 
 
-def _table(batch: ProposalBatch, note: str) -> str:
+def _table(batch: ProposalBatch, note: str, tiers: Sequence[str]) -> str:
     kappa = "Eq. 8 (variable)" if batch.fixed_kappa is None else f"{batch.fixed_kappa:g}"
     lines = [f"# Batch {batch.iteration} ({batch.mode}, kappa {kappa})", "",
              f"Model {batch.model_hash[:12]}. Acquisition surface: {note}.", "",
              "| # | episode | z | mu | sigma | kappa | UCB | believed tier |",
              "|---|---|---|---|---|---|---|---|"]
+    believed = [tiers[t] if 0 <= t < len(tiers) else "?" for t in batch.believed_tier]
     for k in range(len(batch)):
         z = ", ".join(f"{v:.3g}" for v in batch.z[k])
         lines.append(f"| {k} | {batch.ids[k]} | ({z}) | {batch.mu[k]:.4g} | {batch.sigma[k]:.4g} "
-                     f"| {batch.kappa[k]:.4g} | {batch.ucb[k]:.4g} | {batch.believed_tier[k]} |")
+                     f"| {batch.kappa[k]:.4g} | {batch.ucb[k]:.4g} | {believed[k]} |")
     return "\n".join(lines)
 
 
@@ -119,7 +114,7 @@ def log_proposals(rec: rr.RecordingStream, batches: Sequence[ProposalBatch], tie
                                                kappa=b.kappa, ucb=b.ucb,
                                                believed_tier=b.believed_tier))
         surfs, note = surfaces.get(b.iteration, (None, "not computed"))
-        rec.log(f"{ROOT}/table", rr.TextDocument(_table(b, note),
+        rec.log(f"{ROOT}/table", rr.TextDocument(_table(b, note, tiers),
                                                  media_type=rr.MediaType.MARKDOWN))
         for surf in surfs or []:
             base = f"{ROOT}/acquisition/{surf.slice.name}"
