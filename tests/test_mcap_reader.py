@@ -124,6 +124,16 @@ def test_truncated_file_recovers_the_surviving_chunks(make_episode, tmp_path):
     np.testing.assert_array_equal(ep.positions, full.positions[: ep.n_samples])
 
 
+def test_file_cut_inside_its_summary_keeps_everything(make_episode, tmp_path):
+    path = make_episode("sum", metadata={"ordirl.label": {"tier": "1"}})
+    data = path.read_bytes()
+    footer_cut = tmp_path / "sum_cut.mcap"
+    footer_cut.write_bytes(data[:-40])  # footer and magic gone, data section whole
+    ep = read_episode(footer_cut)
+    assert not ep.partial and ep.n_samples == read_episode(path).n_samples
+    assert ep.metadata == {"ordirl.label": {"tier": "1"}}
+
+
 def test_truncated_small_file_has_too_little(make_episode, tmp_path):
     data = make_episode("short").read_bytes()
     cut = tmp_path / "cut.mcap"

@@ -104,7 +104,7 @@ def process_file(path: str | Path, spec: EpisodeSpec) -> EpisodeData:
     t, Y = raw.t[i0:i1], raw.positions[i0:i1]
     return EpisodeData(
         episode_id=path.stem,
-        source=str(path),
+        source=str(path.resolve()),
         sha256=sha256_file(path),
         topic=raw.topic,
         schema_name=raw.schema_name,

@@ -2,8 +2,9 @@
 
 Topic discovery by schema name, ROS 2 ``sensor_msgs/msg/JointState`` (CDR, decoded by
 mcap-ros2-support), Foxglove JSON ``foxglove.JointStates`` and ``foxglove.PoseInFrame`` (quaternion
-signs made continuous), metadata records, chunk CRCs validated, and truncated files recovered
-with the non-seeking reader (the seeking one needs the footer).
+signs made continuous), metadata records, chunk CRCs validated, and truncated files recovered by
+reading the record stream linearly, as mcap's ``NonSeekingReader`` does (the seeking reader needs
+the footer); a file cut inside its summary section keeps all its data and is not partial.
 """
 
 from __future__ import annotations
@@ -16,9 +17,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from mcap.reader import NonSeekingReader, SeekingReader
-from mcap.records import Channel, Message, Schema
-from mcap.stream_reader import CRCValidationError
+from mcap.reader import SeekingReader
+from mcap.records import Channel, DataEnd, Message, Metadata, Schema
+from mcap.stream_reader import CRCValidationError, StreamReader
 from mcap_ros2.decoder import DecoderFactory
 
 from ordirl_batch.constants import (
@@ -194,36 +195,48 @@ def _read_complete(path: Path, data: bytes, topic: str | None) -> RawEpisode:
 
 
 def _read_truncated(path: Path, data: bytes, topic: str | None) -> RawEpisode:
+    """One linear pass over the records (what the non-seeking reader does), keeping what
+    survives. ``partial`` unless the data section is complete (its DataEnd record was read)."""
+    schemas: dict[int, Schema] = {}
+    channels: dict[int, Channel] = {}
     by_channel: dict[int, list[tuple[Schema | None, Channel, Message]]] = {}
-    partial = False
-    reader = NonSeekingReader(io.BytesIO(data), validate_crcs=True)
+    metadata: dict[str, dict[str, str]] = {}
+    complete = False
     try:
-        for item in reader.iter_messages(log_time_order=False):
-            by_channel.setdefault(item[1].id, []).append(item)
+        for record in StreamReader(io.BytesIO(data), validate_crcs=True).records:
+            if isinstance(record, Schema):
+                schemas[record.id] = record
+            elif isinstance(record, Channel):
+                channels[record.id] = record
+            elif isinstance(record, Message) and record.channel_id in channels:
+                ch = channels[record.channel_id]
+                by_channel.setdefault(ch.id, []).append((schemas.get(ch.schema_id), ch, record))
+            elif isinstance(record, Metadata):
+                metadata[record.name] = dict(record.metadata)
+            elif isinstance(record, DataEnd):
+                complete = True
+                break
     except CRCValidationError as e:
         raise McapInputError(f"corrupt chunk ({e})", path) from None
     except Exception:  # noqa: BLE001 - EndOfFile, RecordLengthLimitExceeded, struct.error...
-        partial = True  # the stream ends inside a record: keep what came before
-    metadata: dict[str, dict[str, str]] = {}
+        pass  # the stream ends inside a record: keep what came before
+    partial = not complete
+    topics = sorted((TopicInfo(ch.topic, schemas[ch.schema_id].name if ch.schema_id in schemas
+                               else "", ch.message_encoding, len(by_channel.get(ch.id, [])))
+                     for ch in channels.values()), key=lambda t: t.topic)
+    n = sum(len(v) for v in by_channel.values())
     try:
-        for m in NonSeekingReader(io.BytesIO(data)).iter_metadata():
-            metadata[m.name] = dict(m.metadata)
-    except Exception:  # noqa: BLE001 - metadata after the cut is lost
-        pass
-    topics = []
-    for items in by_channel.values():
-        schema, ch = items[0][0], items[0][1]
-        topics.append(TopicInfo(ch.topic, schema.name if schema else "", ch.message_encoding,
-                                len(items)))
-    try:
-        chosen, note = choose_topic(sorted(topics, key=lambda t: t.topic), topic, path)
+        chosen, note = choose_topic(topics, topic, path)
     except McapInputError as e:
         if not partial:
             raise
-        n = sum(len(v) for v in by_channel.values())
         raise McapInputError(f"truncated MCAP file: too little survives ({n} messages "
                              f"recovered, {str(e).removeprefix(f'{path}: ')})", path) from None
-    items = next(v for v in by_channel.values() if v[0][1].topic == chosen.topic)
+    items = [it for ch_id, v in by_channel.items() if channels[ch_id].topic == chosen.topic
+             for it in v]
+    if partial and not items:
+        raise McapInputError(f"truncated MCAP file: too little survives (0 messages on "
+                             f"{chosen.topic!r}, {n} in all)", path)
     return _decode(path, chosen, items, metadata, partial=partial, note=note)
 
 
