@@ -107,3 +107,18 @@ def test_cli_sim_demos_and_execute(proposals_dir, tmp_path):
     assert "nowhere" in res.stderr
     res = runner.invoke(app, ["sim", "demos", "--n", "0", "--out", str(tmp_path / "g")])
     assert res.exit_code == 2 and "--n must be at least 1" in res.stderr
+
+
+def test_execute_runs_a_pose_proposal_through_inverse_kinematics(tmp_path):
+    from ordirl_batch.constants import DEFAULT_POSE_TOPIC, POSE_CHANNELS
+
+    cfg = DemoConfig(laid_offset_sd=0.0, lift=(0.2, 0.2))
+    t, poses = demo_path(np.random.default_rng(2), cfg, None)
+    d = tmp_path / "props"
+    write_episode(d / "it001_p00.mcap", (t * 1e9).astype(np.int64), poses, POSE_CHANNELS,
+                  joint_topic="/ordirl/pose_channels", poses=poses, pose_topic=DEFAULT_POSE_TOPIC,
+                  metadata={PROPOSAL_METADATA: RECORD})
+    labels = execute_proposals(d, tmp_path / "out")
+    assert labels.read_text().splitlines()[1].startswith("it001_p00,2,")
+    rec = read_episode(tmp_path / "out" / "it001_p00.mcap")
+    assert rec.channels == JOINT_NAMES
