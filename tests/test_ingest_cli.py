@@ -125,9 +125,17 @@ def _bad_labels_file(tmp_path, make_episode, shared, logs):
     return [logs, "--labels", labels], "cannot read labels table"
 
 
+def _bad_option(tmp_path, make_episode, shared, logs):
+    return [logs, "--align", "warp"], "--align must be one of phase, dtw, got 'warp'"
+
+
+def _other_basis(tmp_path, make_episode, shared, logs):
+    return [logs, "--n-basis", "5"], "campaign has n_basis 12, but 5 was asked for"
+
+
 CASES = [_not_mcap, _empty, _truncated_too_little, _corrupt_chunk, _no_topic, _nan, _too_short,
          _still, _unknown_tier, _label_not_there, _same_id, _joint_set, _changed,
-         _metadata_conflict, _bad_labels_file]
+         _metadata_conflict, _bad_labels_file, _bad_option, _other_basis]
 
 
 @pytest.mark.parametrize("case", CASES, ids=[c.__name__.strip("_") for c in CASES])
