@@ -26,10 +26,14 @@ def propose_command(campaign: CampaignDir = Path("campaign"), mode: Mode = "expl
     """Choose --n latent points by UCB, decode them to trajectories and write them as MCAP."""
     import torch
 
+    from ordirl_batch.errors import InputDataError
     from ordirl_batch.propose.config import DEFAULT_LAMBDA, ProposeConfig
     from ordirl_batch.propose.stage import propose
 
     torch.set_num_threads(min(2, torch.get_num_threads()))
+    if lambda_ is not None and mode != "explore":
+        raise InputDataError(f"--lambda {lambda_} applies to --mode explore only "
+                             f"(the variable kappa of Eq. 8), not --mode {mode}")
     config = ProposeConfig(mode=mode, kappa=kappa,
                            lambda_=DEFAULT_LAMBDA if lambda_ is None else lambda_, n=n,
                            seed=seed, urdf=urdf)
