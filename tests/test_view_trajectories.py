@@ -101,6 +101,10 @@ def test_default_path_and_same_campaign_same_recording_id(ingested_campaign, cop
     write_recording(campaign)
     assert read_rrd(path).recording_id == first
     assert read_rrd(path).application_id == "ordirl"
+    # The file is finished (footer and chunk manifest written): the lazy store opens it.
+    from rerun.chunk import RrdReader
+
+    assert len(RrdReader(path).store()) > 0
 
 
 def test_failed_view_leaves_no_file_and_keeps_the_old_one(ingested_campaign, copy_campaign,
