@@ -69,6 +69,8 @@ def _corrupt_chunk(tmp_path, make_episode, shared, logs):
 
 
 def _no_topic(tmp_path, make_episode, shared, logs):
+    if not (shared / "rosbag2_talker.mcap").is_file():
+        pytest.skip(f"reference file {shared / 'rosbag2_talker.mcap'} not present")
     bag = _bad_file(tmp_path, "talker.mcap", (shared / "rosbag2_talker.mcap").read_bytes())
     return [bag], "no joint-state or pose topic; topics found: /parameter_events"
 

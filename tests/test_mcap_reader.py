@@ -82,6 +82,8 @@ def test_several_candidates_are_listed(tmp_path):
 
 def test_real_rosbag2_without_joint_states(shared_data_dir):
     path = shared_data_dir / "rosbag2_talker.mcap"
+    if not path.is_file():
+        pytest.skip(f"reference file {path} not present")
     with pytest.raises(McapInputError) as e:
         read_episode(path)
     msg = str(e.value)
