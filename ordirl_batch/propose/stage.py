@@ -18,7 +18,7 @@ import numpy as np
 from ordirl_batch.acquisition.batch import BatchPick, select_batch
 from ordirl_batch.acquisition.box import SearchBox
 from ordirl_batch.acquisition.kappa import FixedKappa, KappaRule, VariableKappa
-from ordirl_batch.campaign import Campaign
+from ordirl_batch.campaign import Campaign, tier_index
 from ordirl_batch.errors import CampaignError
 from ordirl_batch.propose import limits as joint_limits
 from ordirl_batch.propose.config import ProposalSummary, ProposeConfig, ProposeReport
@@ -56,6 +56,11 @@ def propose(campaign_dir: str | Path, config: ProposeConfig | None = None) -> Pr
                             campaign.model_dir)
     Z = np.asarray(fitted.Z, dtype=np.float64)
     y = np.asarray(fitted.y)
+    changed = [e for e, a, b in zip(ids, y.tolist(), tier_index(df), strict=True) if a != b]
+    if changed:
+        raise CampaignError(f"labels changed since the model was fitted (episodes "
+                            f"{changed[:5]}{' ...' if len(changed) > 5 else ''}): run `ordirl fit` "
+                            f"first", campaign.model_dir)
     box = SearchBox.from_points(Z, config.margin)
     rule = _kappa_rule(config, Z[y >= 0], box)
     limits = (joint_limits.from_urdf(config.urdf, manifest.channels) if config.urdf
