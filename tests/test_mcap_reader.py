@@ -7,6 +7,8 @@ import json
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from mcap.reader import make_reader
 from mcap.writer import Writer
 from mcap_ros2.writer import Writer as Ros2Writer
@@ -171,3 +173,22 @@ def test_non_finite_positions_named(make_episode):
     with pytest.raises(McapInputError, match=r"non-finite position inf in channel 'j2' at "
                                              r"message 17"):
         read_episode(make_episode("nan", positions=Y))
+
+
+@settings(max_examples=50, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), n=st.integers(2, 60))
+def test_property_quaternion_signs_continuous_and_same_rotation(seed, n):
+    rng = np.random.default_rng(seed)
+    q0 = rng.normal(size=4)
+    steps = rng.normal(scale=0.05, size=(n, 4)).cumsum(axis=0)  # a slowly turning path
+    q = q0 + steps
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    flips = rng.choice([-1.0, 1.0], size=n)
+    Y = np.hstack([rng.normal(size=(n, 3)), q * flips[:, None]])
+    out = continuous_quaternions(Y)
+    Q = out[:, 3:]
+    assert Q[0, 3] >= 0
+    assert np.all(np.einsum("ij,ij->i", Q[1:], Q[:-1]) >= 0)
+    ratio = Q / q  # each row is +q or -q: the same rotation
+    assert np.allclose(np.abs(ratio), 1.0) and np.allclose(ratio, ratio[:, :1])
+    np.testing.assert_array_equal(out[:, :3], Y[:, :3])
