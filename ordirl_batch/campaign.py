@@ -7,9 +7,10 @@ checks ``dataset.parquet`` against ``schemas/dataset.schema.json`` (column names
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
@@ -203,7 +204,8 @@ class Campaign:
         return Manifest.from_json(obj, path)
 
     def write_manifest(self, manifest: Manifest) -> None:
-        atomic.write_json(self.manifest_path, manifest.to_json())
+        with _writing(self.manifest_path):
+            atomic.write_json(self.manifest_path, manifest.to_json())
 
     # --- dataset --------------------------------------------------------------------------------
     def read_dataset(self, manifest: Manifest | None = None) -> pl.DataFrame:
@@ -223,17 +225,28 @@ class Campaign:
     def write_dataset(self, df: pl.DataFrame, manifest: Manifest | None = None) -> None:
         manifest = manifest or self.read_manifest()
         check_dataset(df, manifest, self.dataset_path)
-        atomic.write_with(self.dataset_path, lambda tmp: df.write_parquet(tmp))
+        with _writing(self.dataset_path):
+            atomic.write_with(self.dataset_path, lambda tmp: df.write_parquet(tmp))
 
     def write(self, manifest: Manifest, df: pl.DataFrame) -> None:
         """Write manifest and dataset together: both temp files are made before either replace."""
         check_dataset(df, manifest, self.dataset_path)
-        self.root.mkdir(parents=True, exist_ok=True)
-        with atomic.atomic_path(self.dataset_path) as tmp_ds, \
-                atomic.atomic_path(self.manifest_path) as tmp_man:
-            df.write_parquet(tmp_ds)
-            tmp_man.write_text(json.dumps(manifest.to_json(), indent=2) + "\n")
+        with _writing(self.root):
+            self.root.mkdir(parents=True, exist_ok=True)
+            with atomic.atomic_path(self.dataset_path) as tmp_ds, \
+                    atomic.atomic_path(self.manifest_path) as tmp_man:
+                df.write_parquet(tmp_ds)
+                tmp_man.write_text(json.dumps(manifest.to_json(), indent=2) + "\n")
         # atomic_path replaced the manifest first, then the dataset (exit order of the contexts).
+
+
+@contextlib.contextmanager
+def _writing(path: Path) -> Iterator[None]:
+    """Turn a failed write (a file where the folder should be, no permission) into one line."""
+    try:
+        yield
+    except OSError as e:
+        raise CampaignError(f"cannot write the campaign ({e.strerror or e})", path) from None
 
 
 def tier_index(df: pl.DataFrame) -> list[int]:

@@ -72,3 +72,10 @@ def test_bad_manifest_file_is_a_campaign_error(tmp_path):
     c.manifest_path.write_text(json.dumps(obj))
     with pytest.raises(CampaignError, match="tiers"):
         c.read_manifest()
+
+
+def test_unwritable_campaign_is_one_campaign_error(tmp_path):
+    (tmp_path / "file").write_text("a file where the campaign folder should be")
+    m = _manifest()
+    with pytest.raises(CampaignError, match="cannot write the campaign"):
+        Campaign(tmp_path / "file").write(m, _rows(m))

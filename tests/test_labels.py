@@ -66,3 +66,9 @@ def test_metadata_record_and_conflict(tmp_path):
     assert merge_metadata_label(Label("a", None), meta).tier == "good"
     with pytest.raises(LabelError, match="tier 'bad' in labels.csv:line 2 but 'good' in"):
         merge_metadata_label(Label("a", "bad", origin="labels.csv:line 2"), meta)
+
+
+def test_excel_bom_header(tmp_path):
+    p = tmp_path / "l.csv"
+    p.write_bytes("\ufeffepisode_id,tier\r\na,1\r\n".encode())
+    assert read_labels(p)["a"].tier == "1"

@@ -61,7 +61,7 @@ def read_labels(path: str | Path) -> dict[str, Label]:
     except Exception as e:  # noqa: BLE001 - polars raises several types for a bad file
         raise LabelError(f"cannot read labels table ({type(e).__name__}: {e})".splitlines()[0],
                          path) from None
-    df = df.rename({c: c.strip() for c in df.columns})
+    df = df.rename({c: c.strip().lstrip("\ufeff") for c in df.columns})  # Excel BOM
     missing = [c for c in REQUIRED_COLUMNS if c not in df.columns]
     if missing:
         raise LabelError(f"labels table lacks column(s) {missing}; has {df.columns}", path)
