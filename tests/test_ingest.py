@@ -134,3 +134,27 @@ def test_shipped_sample_logs(sample_logs_dir, tmp_path):
     assert r.n_episodes == n_files and r.n_partial == 0
     assert sum(1 for n in r.per_tier.values() if n) >= 2
     assert r.worst_rmse[1] < 0.05
+
+
+def test_dtw_brings_a_time_warped_copy_closer_and_append_keeps_old_rows(make_episode, tmp_path):
+    n = 400
+    u = np.linspace(0.0, 1.0, n)
+    warp = u + 0.6 * np.sin(2 * np.pi * u) / (2 * np.pi)  # same ends, speed varies
+
+    def curve(s):
+        return np.stack([np.sin(2 * np.pi * s) + 2 * s, np.cos(3 * s), s**2], axis=1)
+
+    a = make_episode("a", positions=curve(u))
+    b = make_episode("b", positions=curve(warp))
+    gaps = {}
+    for align in ("phase", "dtw"):
+        ingest([a, b], None, tmp_path / align,
+               IngestConfig(align=align, rel_threshold=0.0, dtw_window=0.3, **FAST))
+        W = np.stack(Campaign(tmp_path / align).read_dataset()["weights"].to_numpy())
+        gaps[align] = np.linalg.norm(W[0] - W[1])
+    assert gaps["dtw"] < 0.3 * gaps["phase"], gaps
+    before = Campaign(tmp_path / "dtw").read_dataset()
+    c = make_episode("c", positions=curve(u**1.3))
+    ingest([c], None, tmp_path / "dtw", IngestConfig(**FAST))
+    after = Campaign(tmp_path / "dtw").read_dataset()
+    assert after.head(2).equals(before) and after.height == 3
