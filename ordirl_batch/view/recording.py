@@ -118,6 +118,25 @@ def _fit_points(data: ViewData) -> list[diagnostics.FitPoint]:
         outputscale=None if hp.get("outputscale") is None else float(hp["outputscale"]))]
 
 
+def _reward_part(model, grid_size: int) -> tuple[list, tuple[int, ...], np.ndarray | None,
+                                                int | None]:
+    """The reward slices of the saved model: ``(values, dims drawn, mean at Z (N,), best index)``.
+
+    The slices pass through the episode of highest predicted mean; ``q >= 3`` draws the three
+    dimensions of shortest lengthscale.
+    """
+    if model is None:
+        return [], (), None, None
+    Z = np.asarray(model.Z, dtype=np.float64)
+    hp = model.reward.hyperparameters
+    dims = slice_dims(Z.shape[1], np.asarray(hp.get("lengthscale", [])))
+    mean_at_Z, _ = model.reward.predict(Z)
+    anchor = int(np.argmax(mean_at_Z))
+    lo, hi = latent_box(Z)
+    values = reward.evaluate(model.reward, make_slices(lo, hi, Z[anchor], dims, grid_size))
+    return values, dims, mean_at_Z, anchor
+
+
 def _recording_id(data: ViewData) -> str:
     """Same campaign state, same recording id (the viewer then replaces, not duplicates, it)."""
     h = data.model.model_hash if data.model is not None else ""
@@ -153,22 +172,14 @@ def build_recording(campaign_dir: str | Path, out_path: str | Path | None = None
             report.ee_source = f"{DEFAULT_POSE_TOPIC} messages"
 
     # --- model: latent points, reward slices, proposals -------------------------------------
-    layout_slices: tuple[str, ...] = ()
-    values, dims, mean_at_Z, anchor = [], (), None, None
-    if model is not None:
-        Z = np.asarray(model.Z, dtype=np.float64)
-        report.latent_dim = q = Z.shape[1]
-        hp = model.reward.hyperparameters
-        dims = slice_dims(q, np.asarray(hp.get("lengthscale", [])))
-        mean_at_Z, _ = model.reward.predict(Z)
-        anchor = int(np.argmax(mean_at_Z))
-        lo, hi = latent_box(Z)
-        values = reward.evaluate(model.reward, make_slices(lo, hi, Z[anchor], dims, grid_size))
-        layout_slices = tuple(v.slice.name for v in values)
-        report.reward_slices = layout_slices
-    else:
+    values, dims, mean_at_Z, anchor = _reward_part(model, grid_size)
+    report.latent_dim = None if model is None else int(np.asarray(model.Z).shape[1])
+    report.reward_slices = layout_slices = tuple(v.slice.name for v in values)
+    if model is None:
         report.notes.append("no saved model: latent space, reward and diagnostics left out "
                             "(run `ordirl fit`)")
+    if not dims and data.batches:  # proposals without a saved model: draw their own dims
+        dims = slice_dims(data.batches[-1].z.shape[1])
     best = None
     if trajs:
         order = (mean_at_Z if mean_at_Z is not None else ep.tier.astype(np.float64))
