@@ -64,7 +64,8 @@ def write_episode(
         raise InputDataError(f"positions must be (T, d) with T = {t_ns.shape[0]}, "
                              f"got {positions.shape}", path)
     if positions.shape[1] != len(joint_names):
-        raise InputDataError(f"{len(joint_names)} joint names for {positions.shape[1]} columns", path)
+        raise InputDataError(
+            f"{len(joint_names)} joint names for {positions.shape[1]} columns", path)
     if poses is not None and np.asarray(poses).shape != (t_ns.shape[0], 7):
         raise InputDataError(f"poses must be (T, 7), got {np.asarray(poses).shape}", path)
     names = [str(n) for n in joint_names]
@@ -74,7 +75,7 @@ def write_episode(
             schema = writer.register_msgdef(JOINT_STATE_SCHEMA, JOINT_STATE_MSGDEF)
             pose_channel = None
             if poses is not None:
-                # JSON channels go through the underlying mcap writer (the ROS 2 writer is CDR only).
+                # JSON channels go through the underlying mcap writer (the ROS 2 one is CDR only).
                 raw = writer._writer
                 pose_schema = raw.register_schema(FOXGLOVE_POSE_SCHEMA, JSONSCHEMA_ENCODING,
                                                   foxglove_pose_schema_bytes())
