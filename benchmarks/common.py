@@ -94,9 +94,20 @@ def write_results(out_dir: Path, name: str, payload: dict[str, Any]) -> Path:
     path = out_dir / f"{name}.json"
     payload = {"command": " ".join([Path(sys.argv[0]).name, *sys.argv[1:]]),
                "written_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
-               **payload}
+               "git_commit": _git_commit(), **payload}
     write_json(path, json.loads(json.dumps(payload, default=_jsonable)))
     return path
+
+
+def _git_commit() -> str | None:
+    """The repository's HEAD commit (the code the figures came from), or None outside git."""
+    import subprocess
+
+    try:
+        return subprocess.run(["git", "rev-parse", "HEAD"], cwd=Path(__file__).parent,
+                              capture_output=True, text=True, check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return None
 
 
 def _jsonable(o: Any) -> Any:
