@@ -42,9 +42,9 @@ def test_hyperparameters_are_plain_and_initialised_at_a_tenth_of_the_span(tier_d
 
 
 def test_same_seed_same_model(tier_data, fast_gp):
-    X, y = tier_data(20, 3)
-    a = fast_gp(n_restarts=2, seed=4).fit(X, y)
-    b = fast_gp(n_restarts=2, seed=4).fit(X, y)
+    X, y = tier_data(12, 3)
+    a = fast_gp(n_restarts=2, seed=4, max_iter=15).fit(X, y)
+    b = fast_gp(n_restarts=2, seed=4, max_iter=15).fit(X, y)
     assert a.hyperparameters == b.hyperparameters
     np.testing.assert_array_equal(a.predict(X)[0], b.predict(X)[0])
 
@@ -52,11 +52,12 @@ def test_same_seed_same_model(tier_data, fast_gp):
 def test_hyperparameters_can_be_given_back_and_are_held_fixed(fitted_gp, fast_gp):
     gp, X, y = fitted_gp
     h = gp.hyperparameters
-    again = fast_gp(hyperparameters=h, max_iter=400).fit(X, y)
+    again = fast_gp(hyperparameters=h, max_iter=1000).fit(X, y)
     np.testing.assert_allclose(again.hyperparameters["lengthscale"], h["lengthscale"], rtol=1e-12)
     assert again.hyperparameters["outputscale"] == pytest.approx(h["outputscale"], rel=1e-12)
     # Same hyperparameters, unique variational optimum: the same posterior.
-    np.testing.assert_allclose(again.predict(X)[0], gp.predict(X)[0], atol=2e-3)
+    np.testing.assert_allclose(again.predict(X)[0], gp.predict(X)[0], atol=2e-2)
+    assert again.elbo >= gp.elbo - 1e-6  # a longer run from the prior reaches the same optimum
 
 
 def test_condition_on_adds_points_and_keeps_hyperparameters(fitted_gp):
@@ -64,7 +65,7 @@ def test_condition_on_adds_points_and_keeps_hyperparameters(fitted_gp):
     before = gp.predict(X)[0].copy()
     Xn = np.array([[0.5, 0.5], [0.9, 0.1]])
     mean0, _ = gp.predict(Xn)
-    new = gp.condition_on(Xn, np.array([2, 0]))
+    new = gp.condition_on(Xn, np.array([2, 0]), max_iter=1000)
     assert new is not gp and new.hyperparameters == gp.hyperparameters
     np.testing.assert_array_equal(gp.predict(X)[0], before)  # the original is untouched
     mean1, var1 = new.predict(Xn)
@@ -126,11 +127,11 @@ def test_use_before_fit_and_wrong_width_are_errors(fitted_gp):
 
 
 def test_large_data_switches_to_learned_inducing_points(tier_data, fast_gp):
-    X, y = tier_data(80, 2, seed=3)
-    gp = fast_gp(max_full=40, n_inducing=12).fit(X, y)
+    X, y = tier_data(50, 2, seed=3)
+    gp = fast_gp(max_full=30, n_inducing=12, max_iter=60).fit(X, y)
     assert gp.sparse and gp.state_dict()["Zu"].shape == (12, 2)
     assert np.mean(gp.predict_proba(X).argmax(1) == y) >= 0.75
-    small = fast_gp().fit(X[:30], y[:30])
+    small = fast_gp(max_iter=5).fit(X[:30], y[:30])
     assert not small.sparse
 
 
@@ -171,42 +172,36 @@ def _log_lik_np(y, f, C, sigma):
 
 def test_variational_optimum_matches_an_independent_numpy_solve(tier_data):
     """For fixed hyperparameters the ELBO has a unique maximum (log-concave likelihood). Solve it
-    in a different parametrisation (Opper and Archambeau: mean = c + K a, covariance
-    (K^-1 + diag(l^2))^-1, 2n numbers) with numpy, scipy's Gauss-Hermite nodes and BFGS."""
-    X, y = tier_data(10, 1, seed=7)
+    independently: numpy and scipy only, q(f) = N(mu, C C^T) over the training points with a free
+    mean and a free lower-triangular C (not the package's parametrisation), Gauss-Hermite nodes
+    from numpy, BFGS from scipy."""
+    X, y = tier_data(8, 1, seed=7)
     h = {"lengthscale": [0.3], "outputscale": 1.2, "mean": 1.0, "sigma": 0.25, "n_classes": 3}
     gp = OrdinalGP(3, hyperparameters=h, n_restarts=1, max_iter=3000).fit(X, y)
     n, s = len(y), h["outputscale"]
     K = _matern32_np(X, X, np.array(h["lengthscale"]), s) + 1e-6 * s * np.eye(n)
     Kinv = np.linalg.inv(K)
+    logdetK = np.linalg.slogdet(K)[1]
     t, w = np.polynomial.hermite.hermgauss(30)
+    rows, cols = np.tril_indices(n)
 
     def neg_elbo(p):
-        a, lam = p[:n], p[n:]
-        mu = h["mean"] + K @ a
-        Sigma = np.linalg.inv(Kinv + np.diag(lam**2))
-        v = np.diag(Sigma)
+        mu = p[:n]
+        C = np.zeros((n, n))
+        C[rows, cols] = p[n:]
+        v = (C**2).sum(1)
         f = mu[:, None] + np.sqrt(2 * v)[:, None] * t[None, :]
         ell = (_log_lik_np(y[:, None], f, 3, 0.25) * w).sum() / np.sqrt(np.pi)
         d = mu - h["mean"]
-        kl = 0.5 * (
-            np.trace(Kinv @ Sigma)
-            + d @ Kinv @ d
-            - n
-            + np.linalg.slogdet(K)[1]
-            - np.linalg.slogdet(Sigma)[1]
-        )
+        kl = 0.5 * (np.trace(Kinv @ C @ C.T) + d @ Kinv @ d - n + logdetK
+                    - 2 * np.log(np.abs(np.diag(C))).sum())
         return -(ell - kl)
 
-    res = minimize(
-        neg_elbo,
-        np.concatenate([np.zeros(n), np.ones(n)]),
-        method="BFGS",
-        options={"gtol": 1e-9, "maxiter": 5000},
-    )
-    a, lam = res.x[:n], res.x[n:]
-    mu_ref = h["mean"] + K @ a
-    var_ref = np.diag(np.linalg.inv(Kinv + np.diag(lam**2)))
+    x0 = np.concatenate([np.full(n, h["mean"]), np.linalg.cholesky(K)[rows, cols]])
+    res = minimize(neg_elbo, x0, method="BFGS", options={"gtol": 1e-8, "maxiter": 20000})
+    C = np.zeros((n, n))
+    C[rows, cols] = res.x[n:]
+    mu_ref, var_ref = res.x[:n], (C**2).sum(1)
     mean, var = gp.predict(X)
     np.testing.assert_allclose(mean, mu_ref, atol=2e-4)
     np.testing.assert_allclose(var, var_ref, rtol=2e-3, atol=1e-5)

@@ -32,7 +32,8 @@ def lbfgsb(
     x0: np.ndarray,
     bounds: Sequence[tuple[float | None, float | None]] | None,
     max_iter: int,
-    gtol: float = 1e-6,
+    gtol: float = 1e-5,
+    ftol: float = 1e-10,
 ) -> tuple[np.ndarray, float]:
     """Minimise ``loss(x)`` from ``x0`` (shape ``(p,)``); return the best point seen and its loss.
 
@@ -64,7 +65,7 @@ def lbfgsb(
                 jac=True,
                 method="L-BFGS-B",
                 bounds=bounds,
-                options={"maxiter": int(max_iter), "gtol": gtol, "ftol": 1e-12, "maxcor": 20},
+                options={"maxiter": int(max_iter), "gtol": gtol, "ftol": ftol, "maxcor": 20},
             )
         else:
             fun(best["x"])

@@ -1,18 +1,18 @@
 """The ordinal GP reward model ``r(z)`` of Sec. II-B: a variational GP with the ordinal likelihood.
 
-Up to ``max_full`` labels the inducing inputs are the training inputs (GPflow's VGP, which the paper
-used [17]); above, ``n_inducing`` learned inducing inputs (SVGP) keep the cost linear in the data.
-Kernel: Matern 3/2 with ARD lengthscales initialised at a tenth of each input dimension's span
-(Sec. IV). Prior mean: the middle tier ``(C - 1)/2``, so that neither end tier is the default.
-Hyperparameters and variational parameters are fitted jointly by L-BFGS-B from several seeded
-starts, with log-normal priors and bounds on the output scale and lengthscales (the overshoot
-outside the end tiers is the main error in small data, ``../shared/DESIGN.md``).
+Up to ``max_full`` labels the inducing inputs are the training inputs (GPflow's VGP, which the
+paper used [17], fitted in Opper and Archambeau's form); above, ``n_inducing`` learned inducing
+inputs (SVGP) keep the cost linear in the data. Kernel: Matern 3/2 with ARD lengthscales
+initialised at a tenth of each input dimension's span (Sec. IV). Prior mean: the middle tier
+``(C - 1)/2``, so that neither end tier is the default. Hyperparameters and variational
+parameters are fitted jointly by L-BFGS-B from several seeded starts, with log-normal priors and
+bounds on the output scale and lengthscales (the overshoot outside the end tiers is the main
+error in small data, ``../shared/DESIGN.md``).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -21,20 +21,15 @@ from torch import Tensor
 
 from ordirl_batch.constants import DEFAULT_SIGMA
 from ordirl_batch.errors import InputDataError, ModelError
+from ordirl_batch.model import cvi as CVI
+from ordirl_batch.model import fitting as FT
 from ordirl_batch.model import variational as V
 from ordirl_batch.model.data import check_hyperparameters, check_X, check_xy
 from ordirl_batch.model.likelihood import OrdinalLikelihood
-from ordirl_batch.model.params import Packing, hyper_bounds, hyper_log_prior
+from ordirl_batch.model.optim import single_thread
+from ordirl_batch.model.params import Packing
 
 F64 = torch.float64
-
-
-@dataclass
-class _Gauss:
-    """A diagonal Gaussian with ``.mean`` and ``.variance`` (what the quadrature reads)."""
-
-    mean: Tensor
-    variance: Tensor
 
 
 class OrdinalGP:
@@ -54,20 +49,10 @@ class OrdinalGP:
         num_quadrature: Gauss-Hermite nodes of the expected log-likelihood.
     """
 
-    def __init__(
-        self,
-        n_classes: int,
-        sigma: float = DEFAULT_SIGMA,
-        seed: int = 0,
-        *,
-        hyperparameters: dict[str, Any] | None = None,
-        n_restarts: int = 3,
-        max_iter: int = 500,
-        max_full: int = 300,
-        n_inducing: int = 100,
-        condition_max_iter: int = 200,
-        num_quadrature: int = 20,
-    ) -> None:
+    def __init__(self, n_classes: int, sigma: float = DEFAULT_SIGMA, seed: int = 0, *,
+                 hyperparameters: dict[str, Any] | None = None, n_restarts: int = 2,
+                 max_iter: int = 200, max_full: int = 300, n_inducing: int = 100,
+                 condition_max_iter: int = 50, num_quadrature: int = 20) -> None:
         if hyperparameters is not None:
             sigma = float(hyperparameters.get("sigma", sigma))
         self.likelihood = OrdinalLikelihood(n_classes, sigma, num_quadrature)
@@ -76,204 +61,135 @@ class OrdinalGP:
         self.n_restarts, self.max_iter = max(1, int(n_restarts)), int(max_iter)
         self.max_full, self.n_inducing = int(max_full), int(n_inducing)
         self.condition_max_iter, self.num_quadrature = int(condition_max_iter), int(num_quadrature)
-        self.prior_mean = 0.5 * (self.n_classes - 1)
         self.elbo: float | None = None
         self._fitted = False
 
-    # --- options shared by copies ----------
-
     def _options(self) -> dict[str, Any]:
-        return dict(
-            n_restarts=self.n_restarts,
-            max_iter=self.max_iter,
-            max_full=self.max_full,
-            n_inducing=self.n_inducing,
-            condition_max_iter=self.condition_max_iter,
-            num_quadrature=self.num_quadrature,
-        )
+        return dict(n_restarts=self.n_restarts, max_iter=self.max_iter, max_full=self.max_full,
+                    n_inducing=self.n_inducing, condition_max_iter=self.condition_max_iter,
+                    num_quadrature=self.num_quadrature)
 
     @property
     def hyperparameters(self) -> dict[str, Any]:
         """``{"lengthscale": [d floats], "outputscale", "mean", "sigma", "n_classes"}``."""
         self._require_fit()
-        return {
-            "lengthscale": self._ls.tolist(),
-            "outputscale": float(self._os),
-            "mean": self._mean,
-            "sigma": self.sigma,
-            "n_classes": self.n_classes,
-        }
+        return {"lengthscale": self._ls.tolist(), "outputscale": float(self._os),
+                "mean": self._pb.mean, "sigma": self.sigma, "n_classes": self.n_classes}
 
     @property
     def sparse(self) -> bool:
         """True when fitted with learned inducing inputs (more than ``max_full`` labels)."""
         self._require_fit()
-        return self._sparse
+        return self._kind == "whitened"
+
+    @property
+    def n_train(self) -> int:
+        self._require_fit()
+        return int(self._pb.X.shape[0])
 
     # --- fitting ----------
 
+    def _problem(self, X: np.ndarray, y: np.ndarray, mean: float,
+                 span: np.ndarray | None = None) -> FT.Problem:
+        if span is None:
+            span = X.max(0) - X.min(0)
+            span = np.where(span > 0, span, 1.0)
+        s0 = max(0.25, (0.5 * (self.n_classes - 1)) ** 2)  # prior sd: half the tier range
+        return FT.Problem(torch.as_tensor(X, dtype=F64), torch.as_tensor(y, dtype=torch.int64),
+                          self.likelihood, float(mean), span, s0, self.fixed is None)
+
     def fit(self, X: np.ndarray, y: np.ndarray) -> OrdinalGP:
         """Fit to ``X`` ``(n, d)`` and integer tiers ``y`` ``(n,)``; returns ``self``."""
+        with single_thread():
+            return self._fit(X, y)
+
+    def _fit(self, X: np.ndarray, y: np.ndarray) -> OrdinalGP:
         X, y = check_xy(X, y, self.n_classes)
-        self._X, self._y = torch.as_tensor(X, dtype=F64), torch.as_tensor(y)
         n, d = X.shape
-        span = X.max(0) - X.min(0)
-        self._span = np.where(span > 0, span, 1.0)
-        self._sparse = n > self.max_full
         rng = np.random.default_rng(self.seed)
-        M = min(self.n_inducing, n) if self._sparse else n
-        Zu0 = X[np.sort(rng.choice(n, M, replace=False))] if self._sparse else X
-        pack = Packing(M, d, learn_hyper=self.fixed is None, learn_inducing=self._sparse)
         if self.fixed is not None:
-            ls, s, self._mean = check_hyperparameters(self.fixed, d)
+            ls, s, mean = check_hyperparameters(self.fixed, d)
+            pb = self._problem(X, y, mean)
             starts = [(np.log(ls), math.log(s))]
         else:
-            self._mean = self.prior_mean
-            s0 = self._outputscale_centre()
-            starts = [(np.log(self._span / 10.0), math.log(s0))]  # Sec. IV initialisation
-            for _ in range(self.n_restarts - 1):
-                starts.append(
-                    (
-                        np.log(self._span * np.exp(rng.uniform(np.log(0.05), np.log(0.5), size=d))),
-                        math.log(s0) + rng.uniform(-1.0, 1.0),
-                    )
-                )
-        best = None
-        for log_ls, log_os in starts:
-            q_mu, q_sqrt = np.zeros(M), np.eye(M)
-            # Variational parameters first with the start's hyperparameters, then everything.
-            x, _ = self._optimise(
-                pack,
-                pack.pack(q_mu, q_sqrt, Zu0, log_ls, log_os, fixed=True),
-                log_ls,
-                log_os,
-                Zu0,
-                self.max_iter // 4 + 1,
-                fixed_hyper=True,
-            )
-            q_mu, q_sqrt, Zu, _, _ = pack.unpack_np(x, Zu0, log_ls, log_os, fixed=True)
-            if pack.learn_hyper:
-                x, f = self._optimise(
-                    pack,
-                    pack.pack(q_mu, q_sqrt, Zu, log_ls, log_os),
-                    log_ls,
-                    log_os,
-                    Zu,
-                    self.max_iter,
-                )
-                result = pack.unpack_np(x, Zu, log_ls, log_os)
-            else:
-                f = self._loss(pack, torch.as_tensor(x), log_ls, log_os, Zu0, True).item()
-                result = (q_mu, q_sqrt, Zu, log_ls, log_os)
-            if best is None or f < best[0]:
-                best = (f, result)
-        q_mu, q_sqrt, Zu, log_ls, log_os = best[1]
-        self._set_state(q_mu, q_sqrt, Zu, np.exp(log_ls), math.exp(log_os))
+            pb = self._problem(X, y, 0.5 * (self.n_classes - 1))
+            starts = FT.starts_for(pb.span, pb.s0, self.n_restarts, rng)
+        sparse = n > self.max_full
+        if not sparse and self.fixed is not None:
+            alpha, lam = FT.solve_full(pb, torch.as_tensor(ls), torch.tensor(s),
+                                       max_iter=self.max_iter)
+            self._set_state(pb, "oa", alpha, lam, X, ls, s)
+            return self
+        M = min(self.n_inducing, n) if sparse else n
+        Zu0 = X[np.sort(rng.choice(n, M, replace=False))] if sparse else X
+        pack = Packing(M, d, learn_hyper=self.fixed is None, learn_inducing=sparse,
+                       kind="whitened" if sparse else "oa")
+        best = FT.fit_from_starts(pb, pack, Zu0, starts, self.max_iter)
+        ls_s = (np.exp(best.log_ls), math.exp(best.log_os))
+        if self.fixed is not None:
+            ls_s = (ls, s)  # exactly as given
+        self._set_state(pb, pack.kind, best.v1, best.v2, best.Zu, *ls_s)
         return self
 
-    def _outputscale_centre(self) -> float:
-        """The prior's median output scale: a standard deviation of half the tier range."""
-        return max(0.25, (0.5 * (self.n_classes - 1)) ** 2)
-
-    def _loss(
-        self,
-        pack: Packing,
-        x: Tensor,
-        log_ls: np.ndarray,
-        log_os: float,
-        Zu: np.ndarray,
-        fixed_hyper: bool,
-    ) -> Tensor:
-        """Minus (ELBO + log prior of the hyperparameters) at the flat parameters ``x``."""
-        q_mu, q_sqrt, Zu_t, log_ls_t, log_os_t = pack.unpack(x, Zu, log_ls, log_os, fixed_hyper)
-        elbo = self._elbo(q_mu, q_sqrt, Zu_t, torch.exp(log_ls_t), torch.exp(log_os_t))
-        if fixed_hyper or self.fixed is not None:
-            return -elbo
-        return -(elbo + hyper_log_prior(log_ls_t, log_os_t, self._span, self._outputscale_centre()))
-
-    def _elbo(self, q_mu: Tensor, q_sqrt: Tensor, Zu: Tensor, ls: Tensor, s: Tensor) -> Tensor:
-        """``sum_i E_q[log p(y_i | f_i)] - KL(q(u) || p(u))``."""
-        L = V.chol_kuu(Zu, ls, s)
-        if self._sparse:
-            fm, fv = V.marginals(self._X, Zu, L, q_mu, q_sqrt, ls, s)
-        else:
-            fm, fv = V.marginals_at_inducing(L, q_mu, q_sqrt)
-        ell = self.likelihood.expected_log_prob(self._y, _Gauss(fm + self._mean, fv))
-        return ell.sum() - V.kl_whitened(q_mu, q_sqrt)
-
-    def _optimise(
-        self,
-        pack: Packing,
-        x0: np.ndarray,
-        log_ls: np.ndarray,
-        log_os: float,
-        Zu: np.ndarray,
-        max_iter: int,
-        fixed_hyper: bool = False,
-    ) -> tuple[np.ndarray, float]:
-        from ordirl_batch.model.optim import lbfgsb
-
-        bounds = pack.bounds(hyper_bounds(self._span, self._outputscale_centre()), fixed_hyper)
-        return lbfgsb(
-            lambda x: self._loss(pack, x, log_ls, log_os, Zu, fixed_hyper), x0, bounds, max_iter
-        )
-
-    def _set_state(self, q_mu: Any, q_sqrt: Any, Zu: Any, ls: Any, s: Any) -> None:
-        """Store the fitted parameters (arrays or tensors; ``ls`` and ``s`` not in log space)."""
-        self._q_mu, self._q_sqrt = (
-            torch.as_tensor(q_mu, dtype=F64),
-            torch.as_tensor(q_sqrt, dtype=F64),
-        )
+    def _set_state(self, pb: FT.Problem, kind: str, v1: Any, v2: Any, Zu: Any, ls: Any,
+                   s: Any) -> None:
+        """Store the fitted parameters (``ls`` and ``s`` not in log space) and the whitened form
+        used for prediction."""
+        self._pb, self._kind = pb, kind
+        self._v1, self._v2 = torch.as_tensor(v1, dtype=F64), torch.as_tensor(v2, dtype=F64)
         self._Zu = torch.as_tensor(Zu, dtype=F64)
-        self._ls = torch.as_tensor(ls, dtype=F64)
-        self._os = torch.as_tensor(s, dtype=F64)
-        self._L = V.chol_kuu(self._Zu, self._ls, self._os)
+        self._ls, self._os = torch.as_tensor(ls, dtype=F64), torch.as_tensor(s, dtype=F64)
         with torch.no_grad():
-            self.elbo = float(self._elbo(self._q_mu, self._q_sqrt, self._Zu, self._ls, self._os))
+            self._L = V.chol_kuu(self._Zu, self._ls, self._os)
+            self._q_mu, self._q_sqrt = FT.to_whitened(pb, kind, self._v1, self._v2, self._Zu,
+                                                      self._ls, self._os)
+            self.elbo = float(FT.elbo(pb, kind, self._v1, self._v2, self._Zu, self._ls, self._os))
         self._fitted = True
 
     # --- the kriging believer ----------
 
-    def condition_on(self, X_new: np.ndarray, y_new: np.ndarray) -> OrdinalGP:
+    def condition_on(self, X_new: np.ndarray, y_new: np.ndarray,
+                     max_iter: int | None = None) -> OrdinalGP:
         """A new fitted model with ``(X_new, y_new)`` added, hyperparameters held fixed.
 
-        Only the variational parameters are re-optimised, warm-started from this model's posterior
-        over the enlarged set of inputs. The sparse/full choice of this model is kept.
+        Only the variational parameters are re-optimised (at most ``max_iter`` steps, by default
+        ``condition_max_iter``),
+        warm-started from this model's posterior: for the full VGP, the new points start with a
+        near-zero site precision, which is this model's predictive distribution there. The
+        sparse model keeps its inducing inputs.
         """
-        self._require_fit()
-        from ordirl_batch.model.optim import lbfgsb
+        with single_thread():
+            return self._condition_on(X_new, y_new, max_iter)
 
+    def _condition_on(self, X_new: np.ndarray, y_new: np.ndarray,
+                      max_iter: int | None) -> OrdinalGP:
+        self._require_fit()
         X_new, y_new = check_xy(X_new, y_new, self.n_classes, min_classes=1, name="condition_on")
-        check_X(X_new, self._X.shape[1], "condition_on")
-        opts = self._options() | {"max_iter": self.condition_max_iter}
-        new = OrdinalGP(
-            self.n_classes, self.sigma, self.seed, hyperparameters=self.hyperparameters, **opts
-        )
-        new.condition_max_iter = self.condition_max_iter
-        new._X = torch.cat([self._X, torch.as_tensor(X_new, dtype=F64)])
-        new._y = torch.cat([self._y, torch.as_tensor(y_new)])
-        new._span, new._sparse, new._mean = self._span, self._sparse, self._mean
-        log_ls, log_os = np.log(self._ls.numpy()), math.log(float(self._os))
-        if self._sparse:
-            q_mu, q_sqrt, Zu = self._q_mu, self._q_sqrt, self._Zu
-        else:
-            Zu = new._X
+        check_X(X_new, self._pb.X.shape[1], "condition_on")
+        new = OrdinalGP(self.n_classes, self.sigma, self.seed,
+                        hyperparameters=self.hyperparameters, **self._options())
+        X = np.vstack([self._pb.X.numpy(), X_new])
+        y = np.concatenate([self._pb.y.numpy(), y_new])
+        pb = new._problem(X, y, self._pb.mean, self._pb.span)
+        m = X_new.shape[0]
+        budget = self.condition_max_iter if max_iter is None else int(max_iter)
+        if self._kind == "oa":
             with torch.no_grad():
-                mean, cov = V.joint(
-                    Zu, self._Zu, self._L, self._q_mu, self._q_sqrt, self._ls, self._os
-                )
-                q_mu, q_sqrt = V.whiten(mean, cov, V.chol_kuu(Zu, self._ls, self._os))
-        M, d = Zu.shape
-        pack = Packing(M, d, learn_hyper=False, learn_inducing=False)
-        x0 = pack.pack(q_mu.numpy(), q_sqrt.numpy(), Zu.numpy(), log_ls, log_os, fixed=True)
-        x, _ = lbfgsb(
-            lambda x: new._loss(pack, x, log_ls, log_os, Zu.numpy(), True),
-            x0,
-            pack.bounds(None, True),
-            self.condition_max_iter,
-        )
-        q_mu, q_sqrt, _, _, _ = pack.unpack_np(x, Zu.numpy(), log_ls, log_os, fixed=True)
-        new._set_state(q_mu, q_sqrt, Zu, self._ls, self._os)
+                K_old = FT.kernel_with_jitter(self._pb.X, self._ls, self._os)
+                g, Lam = CVI.oa_to_sites(K_old, self._v1, self._v2)
+            # The new points enter with zero sites: the start is this model's predictive.
+            zeros = torch.zeros(m, dtype=F64)
+            alpha, lam = FT.solve_full(pb, self._ls, self._os, torch.cat([g, zeros]),
+                                       torch.cat([Lam, zeros]), budget)
+            new._set_state(pb, "oa", alpha, lam, X, self._ls, self._os)
+            return new
+        v1, v2, Zu = self._v1.numpy(), self._v2.numpy(), self._Zu.numpy()
+        log_ls, log_os = np.log(self._ls.numpy()), math.log(float(self._os))
+        pack = Packing(Zu.shape[0], X.shape[1], learn_hyper=False, learn_inducing=False)
+        x0 = pack.pack(v1, v2, Zu, log_ls, log_os, fixed=True)
+        x, _ = FT.optimise(pb, pack, x0, Zu, log_ls, log_os, budget, fixed=True)
+        v1, v2, _, _, _ = pack.unpack_np(x, Zu, log_ls, log_os, fixed=True)
+        new._set_state(pb, self._kind, v1, v2, Zu, self._ls, self._os)
         return new
 
     # --- prediction ----------
@@ -284,19 +200,19 @@ class OrdinalGP:
         Differentiable with respect to ``Z`` (the fitted parameters are constants here).
         """
         self._require_fit()
-        d = self._X.shape[1]
+        d = self._pb.X.shape[1]
         if not torch.is_tensor(Z) or Z.dtype != F64 or Z.dim() != 2 or Z.shape[1] != d:
             raise InputDataError(
                 f"posterior_torch: Z must be a float64 tensor of shape (m, {d}), "
                 f"got {getattr(Z, 'dtype', type(Z))} {tuple(getattr(Z, 'shape', ()))}"
             )
         mean, var = V.marginals(Z, self._Zu, self._L, self._q_mu, self._q_sqrt, self._ls, self._os)
-        return mean + self._mean, var
+        return mean + self._pb.mean, var
 
     def predict(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Mean and variance of the latent reward at ``X`` ``(m, d)``, each ``(m,)``."""
         self._require_fit()
-        X = check_X(X, self._X.shape[1])
+        X = check_X(X, self._pb.X.shape[1])
         with torch.no_grad():
             mean, var = self.posterior_torch(torch.as_tensor(X, dtype=F64))
         return mean.numpy(), var.numpy()
@@ -318,7 +234,7 @@ class OrdinalGP:
         mean, var = self.predict(X)
         with torch.no_grad():
             lp = self.likelihood.log_marginal(
-                torch.as_tensor(y), _Gauss(torch.as_tensor(mean), torch.as_tensor(var))
+                torch.as_tensor(y), FT.Gauss(torch.as_tensor(mean), torch.as_tensor(var))
             )
         return lp.numpy()
 
@@ -331,32 +247,20 @@ class OrdinalGP:
     def state_dict(self) -> dict[str, Any]:
         """Everything needed to rebuild the fitted model (tensors and plain values only)."""
         self._require_fit()
-        return {
-            "n_classes": self.n_classes,
-            "sigma": self.sigma,
-            "seed": self.seed,
-            "options": self._options(),
-            "hyperparameters": self.hyperparameters,
-            "sparse": self._sparse,
-            "span": self._span.tolist(),
-            "X": self._X.clone(),
-            "y": self._y.clone(),
-            "Zu": self._Zu.clone(),
-            "q_mu": self._q_mu.clone(),
-            "q_sqrt": self._q_sqrt.clone(),
-            "lengthscale": self._ls.clone(),
-            "outputscale": self._os.clone(),
-            "elbo": self.elbo,
-        }
+        return {"n_classes": self.n_classes, "sigma": self.sigma, "seed": self.seed,
+                "options": self._options(), "hyperparameters": self.hyperparameters,
+                "kind": self._kind, "span": self._pb.span.tolist(), "X": self._pb.X.clone(),
+                "y": self._pb.y.clone(), "Zu": self._Zu.clone(), "v1": self._v1.clone(),
+                "v2": self._v2.clone(), "lengthscale": self._ls.clone(),
+                "outputscale": self._os.clone(), "elbo": self.elbo}
 
     @classmethod
     def from_state_dict(cls, state: dict[str, Any]) -> OrdinalGP:
         """The fitted model saved by :meth:`state_dict` (predictions are identical)."""
         gp = cls(state["n_classes"], state["sigma"], state["seed"], **state["options"])
-        gp._X, gp._y = state["X"].to(F64), state["y"].long()
-        gp._span, gp._sparse = np.asarray(state["span"]), bool(state["sparse"])
-        gp._mean = float(state["hyperparameters"]["mean"])
-        gp._set_state(
-            state["q_mu"], state["q_sqrt"], state["Zu"], state["lengthscale"], state["outputscale"]
-        )
+        gp.fixed = dict(state["hyperparameters"])
+        pb = gp._problem(state["X"].numpy(), state["y"].numpy(),
+                         state["hyperparameters"]["mean"], np.asarray(state["span"]))
+        gp._set_state(pb, state["kind"], state["v1"], state["v2"], state["Zu"],
+                      state["lengthscale"], state["outputscale"])
         return gp

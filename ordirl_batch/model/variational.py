@@ -86,3 +86,28 @@ def whiten(mean: Tensor, cov: Tensor, L: Tensor) -> tuple[Tensor, Tensor]:
     eye = torch.eye(C.shape[0], dtype=C.dtype)
     S = torch.linalg.cholesky(C + 1e-9 * eye)
     return m, S
+
+
+def oa_posterior(K: Tensor, alpha: Tensor, lam: Tensor) -> tuple[Tensor, Tensor, Tensor, Tensor]:
+    """Opper and Archambeau's form of the full VGP posterior over the training inputs.
+
+    ``q(f) = N(K a, Sigma)`` with ``Sigma = (K^{-1} + diag(lam^2))^{-1}``: the optimal Gaussian has
+    this form for a factorising likelihood, so ``2 n`` numbers replace the ``n (n + 3) / 2`` of a
+    free Cholesky factor (GPflow's ``VGP_opper_archambeau``). With
+    ``B = I + Lam^{1/2} K Lam^{1/2} = L_B L_B^T`` and ``A = L_B^{-1} Lam^{1/2} K``:
+    ``diag Sigma = diag K - |A|^2`` and ``KL = (tr B^{-1} + a^T K a - n + log|B|) / 2``.
+
+    Returns:
+        mean ``(n,)`` (zero prior mean), variance ``(n,)``, KL (scalar), ``A`` ``(n, n)``.
+    """
+    n = K.shape[0]
+    root = lam.abs()
+    B = torch.eye(n, dtype=K.dtype) + root.unsqueeze(-1) * K * root.unsqueeze(-2)
+    L_B = torch.linalg.cholesky(B)
+    A = torch.linalg.solve_triangular(L_B, root.unsqueeze(-1) * K, upper=False)
+    L_B_inv = torch.linalg.solve_triangular(L_B, torch.eye(n, dtype=K.dtype), upper=False)
+    mean = K @ alpha
+    var = (torch.diagonal(K) - A.pow(2).sum(0)).clamp_min(MIN_VAR)
+    kl = 0.5 * (L_B_inv.pow(2).sum() + alpha @ mean - n
+                + 2.0 * torch.log(torch.diagonal(L_B)).sum())
+    return mean, var, kl, A
