@@ -1,0 +1,205 @@
+"""The model stage: ``fit_campaign`` (GPLVM latent space, then the ordinal GP reward) and
+``load_model`` (the saved ``model/`` as a :class:`FittedModel`)."""
+
+from __future__ import annotations
+
+import hashlib
+import time
+from dataclasses import asdict, dataclass, field
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from ordirl_batch.campaign import Campaign, package_versions, tier_index
+from ordirl_batch.constants import DEFAULT_LATENT_DIM, DEFAULT_SIGMA
+from ordirl_batch.errors import InputDataError, ModelError
+from ordirl_batch.model import checkpoint
+from ordirl_batch.model.evaluation import kfold_scores
+from ordirl_batch.model.gplvm import GPLVM, pca_reconstruction_rmse
+from ordirl_batch.model.ordinal_gp import OrdinalGP
+
+_MODEL_PACKAGES = ("torch", "gpytorch", "scipy", "numpy")
+
+
+@dataclass(frozen=True)
+class FitConfig:
+    """Options of ``ordirl fit``; checks itself.
+
+    ``latent_dim = 0`` models the reward on the weights directly (no GPLVM).
+    """
+
+    latent_dim: int = DEFAULT_LATENT_DIM
+    seed: int = 0
+    sigma: float = DEFAULT_SIGMA
+    n_restarts: int = 2
+    max_iter: int = 200
+    gplvm_max_iter: int = 300
+    k_folds: int = 5
+    min_labels: int = 4
+
+    def __post_init__(self) -> None:
+        checks = {"latent_dim": self.latent_dim >= 0, "n_restarts": self.n_restarts >= 1,
+                  "max_iter": self.max_iter >= 0, "gplvm_max_iter": self.gplvm_max_iter >= 0,
+                  "k_folds": self.k_folds == 0 or self.k_folds >= 2,
+                  "min_labels": self.min_labels >= 2, "sigma": self.sigma > 0}
+        for name, ok in checks.items():
+            if not ok:
+                raise InputDataError(f"fit option {name} = {getattr(self, name)!r} is out of range")
+
+
+@dataclass
+class FitReport:
+    """What ``ordirl fit`` prints."""
+
+    model_dir: Path
+    model_hash: str
+    n_episodes: int
+    n_labelled: int
+    counts: dict[str, int]
+    latent_dim: int
+    train_accuracy: float
+    kfold: dict[str, Any]
+    hyperparameters: dict[str, Any]
+    elbo: float
+    reconstruction: dict[str, float] | None
+    timings: dict[str, float] = field(default_factory=dict)
+
+
+@dataclass
+class FittedModel:
+    """The saved model: latent points of every episode and the reward over them.
+
+    Attributes:
+        episode_ids: ``(N,)`` in dataset order. Z: ``(N, q)``. y: ``(N,)`` tier index, -1 when
+        unlabelled. reward: the :class:`OrdinalGP` fitted on the labelled rows of ``Z``.
+    """
+
+    episode_ids: list[str]
+    Z: np.ndarray
+    y: np.ndarray
+    reward: OrdinalGP
+    latent_dim: int
+    model_hash: str
+    metadata: dict[str, Any]
+    gplvm: GPLVM | None = None
+
+    def decode(self, Z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(mean (m, D), var (m, D))`` of the weights at ``Z`` ``(m, q)``, original units
+        (the identity with zero variance for ``latent_dim = 0``)."""
+        Z = np.asarray(Z, dtype=np.float64)
+        if self.gplvm is None:
+            if Z.ndim != 2 or Z.shape[1] != self.Z.shape[1]:
+                raise InputDataError(f"decode: Z must have shape (m, {self.Z.shape[1]}), got "
+                                     f"{Z.shape}")
+            return Z.copy(), np.zeros_like(Z)
+        return self.gplvm.decode(Z)
+
+
+def dataset_hash(ids: list[str], y: np.ndarray, W: np.ndarray) -> str:
+    """sha256 of what the model is fitted on: episode ids, tier indices and weights."""
+    h = hashlib.sha256()
+    h.update("\n".join(ids).encode())
+    h.update(np.ascontiguousarray(y, dtype=np.int64).tobytes())
+    h.update(np.ascontiguousarray(W, dtype=np.float64).tobytes())
+    return h.hexdigest()
+
+
+def _versions() -> dict[str, str]:
+    out = dict(package_versions())
+    for name in _MODEL_PACKAGES:
+        try:
+            out[name] = __import__(name).__version__
+        except ImportError:  # pragma: no cover - all are dependencies
+            out[name] = "unknown"
+    return out
+
+
+def fit_campaign(campaign_dir: str | Path, config: FitConfig) -> FitReport:
+    """Fit the GPLVM on all episodes' weights and the ordinal GP on the labelled episodes'
+    latent points; save ``model/`` atomically. Nothing is written when a check fails."""
+    t_start = time.perf_counter()
+    campaign = Campaign(campaign_dir)
+    manifest = campaign.read_manifest()
+    df = campaign.read_dataset(manifest)
+    source = campaign.dataset_path
+    if df.height == 0:
+        raise ModelError("the dataset has no episodes (field episode_id is empty)", source)
+    ids = df["episode_id"].to_list()
+    W = np.asarray(df["weights"].to_numpy(), dtype=np.float64).reshape(df.height, -1)
+    y_all = np.asarray(tier_index(df), dtype=np.int64)
+    tiers = list(manifest.tiers)
+    labelled = y_all >= 0
+    counts = {name: int(np.sum(y_all == k)) for k, name in enumerate(tiers)}
+    if labelled.sum() < config.min_labels:
+        raise ModelError(f"field tier: {int(labelled.sum())} labelled episode(s), at least "
+                         f"{config.min_labels} are needed to fit a reward", source)
+    present = [tiers[k] for k in sorted(set(y_all[labelled].tolist()))]
+    if len(present) < 2:
+        raise ModelError(f"field tier: every label is {present[0]!r}; an ordinal reward needs "
+                         f"at least two different tiers", source)
+    q = config.latent_dim
+    if q >= df.height or q > W.shape[1]:
+        raise ModelError(f"latent dimension {q} needs more than {q} episodes and at least {q} "
+                         f"weights; the dataset has {df.height} episodes of {W.shape[1]} weights",
+                         source)
+
+    timings: dict[str, float] = {}
+    t0 = time.perf_counter()
+    gplvm, recon = None, None
+    if q > 0:
+        gplvm = GPLVM(q, config.seed, config.gplvm_max_iter).fit(W)
+        Z = gplvm.Z
+        recon = {"gplvm_rmse": gplvm.reconstruction_rmse(W),
+                 "pca_rmse": pca_reconstruction_rmse(W, q)}
+    else:
+        Z = W.copy()
+    timings["gplvm_s"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    reward = OrdinalGP(len(tiers), config.sigma, config.seed, n_restarts=config.n_restarts,
+                       max_iter=config.max_iter).fit(Z[labelled], y_all[labelled])
+    timings["reward_s"] = time.perf_counter() - t0
+    train_acc = float(np.mean(reward.predict_proba(Z[labelled]).argmax(1) == y_all[labelled]))
+
+    t0 = time.perf_counter()
+    kfold = kfold_scores(reward, Z[labelled], y_all[labelled], config.k_folds, config.seed)
+    timings["kfold_s"] = time.perf_counter() - t0
+
+    latent = {"episode_ids": ids, "Z": torch.as_tensor(Z), "y": torch.as_tensor(y_all)}
+    reward_state = reward.state_dict()
+    gplvm_state = None if gplvm is None else gplvm.state_dict()
+    model_hash = checkpoint.state_hash(reward_state, gplvm_state, latent)
+    hyper = {"reward": reward.hyperparameters,
+             "gplvm": None if gplvm is None else gplvm.hyperparameters}
+    timings["total_s"] = time.perf_counter() - t_start
+    metadata = {
+        "format_version": 1, "created_utc": datetime.now(UTC).isoformat(timespec="seconds"),
+        "model_hash": model_hash, "dataset_hash": dataset_hash(ids, y_all, W),
+        "iteration": int(manifest.iteration), "tiers": tiers, "n_episodes": df.height,
+        "n_labelled": int(labelled.sum()), "counts": counts, "latent_dim": q,
+        "seed": config.seed, "config": asdict(config), "versions": _versions(),
+        "hyperparameters": hyper, "elbo": float(reward.elbo),
+        "gplvm_log_joint": None if gplvm is None else gplvm.log_joint,
+        "sparse": reward.sparse, "train_accuracy": train_acc, "kfold": kfold,
+        "reconstruction": recon, "timings": timings,
+        "files": {"reward": checkpoint.REWARD_FILE, "latent": checkpoint.LATENT_FILE,
+                  **({"gplvm": checkpoint.GPLVM_FILE} if gplvm is not None else {})},
+    }
+    checkpoint.save(campaign.model_dir, reward_state, gplvm_state, latent, metadata)
+    return FitReport(campaign.model_dir, model_hash, df.height, int(labelled.sum()), counts, q,
+                     train_acc, kfold, hyper, float(reward.elbo), recon, timings)
+
+
+def load_model(campaign_dir: str | Path) -> FittedModel:
+    """The model saved by :func:`fit_campaign` (predictions identical to the fitted one)."""
+    campaign = Campaign(campaign_dir)
+    reward_state, gplvm_state, latent, metadata = checkpoint.load(campaign.model_dir)
+    reward = OrdinalGP.from_state_dict(reward_state)
+    gplvm = None if gplvm_state is None else GPLVM.from_state_dict(gplvm_state)
+    return FittedModel(episode_ids=list(latent["episode_ids"]), Z=latent["Z"].numpy().copy(),
+                       y=latent["y"].numpy().copy(), reward=reward,
+                       latent_dim=int(metadata["latent_dim"]), model_hash=metadata["model_hash"],
+                       metadata=metadata, gplvm=gplvm)
