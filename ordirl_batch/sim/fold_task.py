@@ -17,8 +17,10 @@ The whole path matters, not only its end point:
 * **release height**: an edge let go above the table drops and its hanging part lies down
   beyond the gripper, ``x_l = x_T - (z_T - table)``;
 * **skew**: a lateral shift of the laid edge twists the fold; it counts half in the landing error;
-* **grasp**: a path that does not start at the edge (within ``grasp_tolerance``) grasps nothing
-  and folds nothing.
+* **grasp**: the gripper holds the edge before the recorded motion starts (as in Fig. 5), lifted
+  to the path's first pose whatever its height; a path that starts more than ``grasp_tolerance``
+  away from the edge's middle in the table plane holds some other part of the towel and folds
+  nothing.
 
 A dragged towel also wrinkles: the slip counts once more in the landing error,
 ``e = hypot(x_f - band_centre, 0.5 * (y_l - y_g)) + wrinkle_gain * slip``, and the hidden
@@ -48,7 +50,7 @@ class FoldTask:
     lift_required: float = 0.10  # height above the table at which the edge no longer drags
     drag_gain: float = 0.5
     wrinkle_gain: float = 1.0
-    grasp_tolerance: float = 0.05
+    grasp_tolerance: float = 0.06
     n_tiers: int = 3
 
     def __post_init__(self) -> None:
@@ -86,7 +88,7 @@ class FoldTask:
             raise InputDataError(f"end-effector path must be finite (T, >=3), got {e.shape}")
         x, y = e[:, 0], e[:, 1]
         h = np.maximum(e[:, 2] - TABLE_TOP_Z, 0.0)  # the towel stops the edge at the table
-        grasp_miss = float(np.hypot(x[0] - self.towel_far, y[0]) + h[0])
+        grasp_miss = float(np.hypot(x[0] - self.towel_far, y[0]))
         peak = float(h.max())
         if grasp_miss > self.grasp_tolerance:
             fold_x, laid_x, slip = self.towel_far, self.towel_far, 0.0
