@@ -60,7 +60,7 @@ def test_pending_points_are_believed_and_counted(bowl_model):
     drops) and Eq. (8) counts the first pick as a sample."""
     m = bowl_model
     rule = VariableKappa(m.X, m.box, 0.3)
-    b = select_batch(m.gp, m.box, rule, 2, seed=1, options=OPTS, believer_max_iter=None)
+    b = select_batch(m.gp, m.box, rule, 2, seed=1, options=OPTS)
     first = b.picks[0]
     believed = m.gp.condition_on(first.z[None], np.array([first.believed_tier]))
     var_before = m.gp.predict(first.z[None])[1][0]

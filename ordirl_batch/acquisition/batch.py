@@ -9,7 +9,6 @@ distinct; each pick's Sobol scramble is seeded from ``(seed, s)``, so a batch is
 
 from __future__ import annotations
 
-import copy
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -46,25 +45,10 @@ class BatchResult:
     Z: np.ndarray = field(repr=False)
 
 
-DEFAULT_BELIEVER_MAX_ITER = 20
-
-
-def _with_believer_budget(model: RewardPosterior, max_iter: int | None) -> RewardPosterior:
-    """A shallow copy whose ``condition_on`` re-optimises for at most ``max_iter`` iterations
-    (``OrdinalGP(condition_max_iter=...)``; the copies it makes inherit the budget). The warm
-    start is close to the optimum: 20 iterations move the posterior by about 1e-4 at 100 points
-    (benchmarks/propose.py)."""
-    if max_iter is None or not hasattr(model, "condition_max_iter"):
-        return model
-    model = copy.copy(model)
-    model.condition_max_iter = int(max_iter)  # type: ignore[attr-defined]
-    return model
-
-
 def select_batch(model: RewardPosterior, box: SearchBox, rule: KappaRule, n: int, *,
                  seed: int = 0, options: UcbOptions | None = None,
                  on_pick: Callable[[BatchPick], None] | None = None,
-                 believer_max_iter: int | None = DEFAULT_BELIEVER_MAX_ITER) -> BatchResult:
+                 believer_max_iter: int | None = None) -> BatchResult:
     """Choose ``n`` points one after another (Algorithm 1, lines 2-8, labels believed).
 
     Args:
@@ -83,7 +67,6 @@ def select_batch(model: RewardPosterior, box: SearchBox, rule: KappaRule, n: int
     if n < 1:
         raise InputDataError(f"batch size must be at least 1, got {n}")
     options = options or UcbOptions()
-    model = _with_believer_budget(model, believer_max_iter)
     picks: list[BatchPick] = []
     pending = np.zeros((0, box.dim))
     for s in range(n):
@@ -97,6 +80,7 @@ def select_batch(model: RewardPosterior, box: SearchBox, rule: KappaRule, n: int
             on_pick(picks[-1])
         pending = np.vstack([pending, z])
         if s < n - 1:  # Algorithm 1, lines 6-7, with the believed label
-            model = model.condition_on(z, np.array([tier], dtype=np.int64))
+            model = model.condition_on(z, np.array([tier], dtype=np.int64),
+                                       max_iter=believer_max_iter)
             rule = rule.with_pending(z)
     return BatchResult(picks=tuple(picks), Z=pending)

@@ -39,8 +39,10 @@ class RewardPosterior(Protocol):
         """Latent mean and variance at ``Z (m, q)`` (float64), differentiable in ``Z``."""
         ...
 
-    def condition_on(self, X_new: np.ndarray, y_new: np.ndarray) -> RewardPosterior:
-        """A model with ``(X_new (k, q), y_new (k,))`` added, hyperparameters held fixed."""
+    def condition_on(self, X_new: np.ndarray, y_new: np.ndarray,
+                     max_iter: int | None = None) -> RewardPosterior:
+        """A model with ``(X_new (k, q), y_new (k,))`` added, hyperparameters held fixed
+        (re-optimised for at most ``max_iter`` steps; None: the model's default)."""
         ...
 
 
