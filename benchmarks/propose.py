@@ -1,6 +1,6 @@
 """Benchmarks of the propose stage (issue 4). Run: ``.venv/bin/python benchmarks/propose.py``.
 
-Parts (``--part``, default all):
+Parts (``--part``, default all; ``toy`` is the reward and lambda parts together):
 
 * ``timing``: whole-command time of one ``ordirl propose`` (a fresh process, as a user runs it)
   on campaigns of 20, 100 and 500 episodes (synthetic 3-joint demos of the Sec. IV-B via-point
@@ -43,9 +43,8 @@ def mean_ci(v) -> str:
 
 # --- Sec. IV-A toy task ------------------------------------------------------------------------
 
-def _toy_round(task, X, y, arm, seed, lambda_=0.2):
-    """One batch of 5 for ``arm`` ('exploit', 'random', or a lambda for explore)."""
-    from ordirl_batch import OrdinalGP
+def _toy_batch(task, X, gp, arm, seed):
+    """One batch of 5 for ``arm`` ('exploit', 'random', or a lambda for explore) on ``gp``."""
     from ordirl_batch.acquisition.batch import select_batch
     from ordirl_batch.acquisition.box import SearchBox
     from ordirl_batch.acquisition.kappa import FixedKappa, VariableKappa
@@ -53,34 +52,14 @@ def _toy_round(task, X, y, arm, seed, lambda_=0.2):
     box = SearchBox.from_points(X)
     if arm == "random":
         Z = np.random.default_rng([seed, len(X)]).uniform(box.lower, box.upper, size=(5, 1))
-        return np.clip(Z, task.lower, task.upper)
-    gp = OrdinalGP(task.n_tiers, seed=seed, **GP_OPTS).fit(X, y)
-    rule = FixedKappa(2.0) if arm == "exploit" else VariableKappa(X, box, float(arm))
-    Z = select_batch(gp, box, rule, 5, seed=seed).Z
+    else:
+        rule = FixedKappa(2.0) if arm == "exploit" else VariableKappa(X, box, float(arm))
+        Z = select_batch(gp, box, rule, 5, seed=seed).Z
     return np.clip(Z, task.lower, task.upper)  # the margin may step past the physical range
 
 
-def part_reward(seeds: int) -> dict:
-    from ordirl_batch.tasks.projectile import ProjectileTask
-
-    task = ProjectileTask()
-    out = {"exploit": [], "random": []}
-    for s in range(seeds):
-        X = task.sample(20, np.random.default_rng(s))
-        y = task.tiers(X)
-        for arm in out:
-            out[arm].append(float(task.reward(_toy_round(task, X, y, arm, s)).mean()))
-    print("\n[reward] Sec. IV-A, 20 demos, 3 tiers: mean true reward of a batch of 5 "
-          f"(minus landing error, m; {seeds} seeds, mean ± 95% CI)")
-    for arm, v in out.items():
-        print(f"  {arm:8s} {mean_ci(v)}")
-    diff = np.array(out["exploit"]) - np.array(out["random"])
-    print(f"  exploit - random: {mean_ci(diff)}; exploit better in "
-          f"{int(np.sum(diff > 0))}/{seeds} seeds")
-    return out
-
-
-def part_lambda(seeds: int, rounds: int = 2) -> dict:
+def part_toy(seeds: int, rounds: int = 2) -> dict:
+    """The ``reward`` and ``lambda`` parts, sharing the first fit of each seed."""
     from ordirl_batch import OrdinalGP
     from ordirl_batch.tasks.projectile import ProjectileTask
 
@@ -88,24 +67,38 @@ def part_lambda(seeds: int, rounds: int = 2) -> dict:
     grid = np.linspace(task.lower, task.upper, 200)[:, None]
     truth = task.reward_tier_scale(grid)
     arms = [0.05, 0.1, 0.2, 0.3, 0.45, "exploit", "random"]
-    out = {str(a): [] for a in arms}
+    first = {str(a): [] for a in arms}
+    rmse = {str(a): [] for a in arms}
     t0 = time.perf_counter()
     for s in range(seeds):
         X0 = task.sample(20, np.random.default_rng(s))
+        gp0 = OrdinalGP(task.n_tiers, seed=s, **GP_OPTS).fit(X0, task.tiers(X0))
         for arm in arms:
-            X, y = X0.copy(), task.tiers(X0)
-            for _ in range(rounds):
-                Z = _toy_round(task, X, y, arm, s)
+            X, y, gp = X0.copy(), task.tiers(X0), gp0
+            for r in range(rounds):
+                Z = _toy_batch(task, X, gp, arm, s)
+                if r == 0:
+                    first[str(arm)].append(float(task.reward(Z).mean()))
                 X, y = np.vstack([X, Z]), np.concatenate([y, task.tiers(Z)])
-            gp = OrdinalGP(task.n_tiers, seed=s, **GP_OPTS).fit(X, y)
+                gp = OrdinalGP(task.n_tiers, seed=s, **GP_OPTS).fit(X, y)
             mean, _ = gp.predict(grid)
-            out[str(arm)].append(float(np.sqrt(np.mean((mean - truth) ** 2))))
-    print(f"\n[lambda] Sec. IV-A: reward RMSE (tier scale) after {rounds} batches of 5 "
-          f"(20 demos, {seeds} seeds, mean ± 95% CI; {time.perf_counter() - t0:.0f} s)")
+            rmse[str(arm)].append(float(np.sqrt(np.mean((mean - truth) ** 2))))
+        print(f"  seed {s} done ({time.perf_counter() - t0:.0f} s)", file=sys.stderr, flush=True)
+    print("\n[reward] Sec. IV-A, 20 demos, 3 tiers: mean true reward of the first batch of 5 "
+          f"(minus landing error, m; {seeds} seeds, mean ± 95% CI)")
     for arm in arms:
         label = f"explore lambda={arm}" if isinstance(arm, float) else arm
-        print(f"  {label:22s} {mean_ci(out[str(arm)])}")
-    return out
+        print(f"  {label:22s} {mean_ci(first[str(arm)])}")
+    diff = np.array(first["exploit"]) - np.array(first["random"])
+    print(f"  exploit - random: {mean_ci(diff)}; exploit better in "
+          f"{int(np.sum(diff > 0))}/{seeds} seeds")
+    print(f"\n[lambda] Sec. IV-A: reward RMSE (tier scale) over the pitch range after {rounds} "
+          f"batches of 5 labelled by the true tiers (20 demos, {seeds} seeds, mean ± 95% CI; "
+          f"{time.perf_counter() - t0:.0f} s)")
+    for arm in arms:
+        label = f"explore lambda={arm}" if isinstance(arm, float) else arm
+        print(f"  {label:22s} {mean_ci(rmse[str(arm)])}")
+    return {"first_batch_reward": first, "rmse_after": rmse, "rounds": rounds}
 
 
 # --- whole-command timing ------------------------------------------------------------------------
@@ -169,7 +162,7 @@ def part_timing(sizes=(20, 100, 500)) -> dict:
 
 def main(argv=None) -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--part", choices=["all", "timing", "reward", "lambda"], default="all")
+    p.add_argument("--part", choices=["all", "timing", "toy"], default="all")
     p.add_argument("--seeds", type=int, default=10)
     p.add_argument("--json", type=Path, help="also write the figures to this JSON file")
     args = p.parse_args(argv)
@@ -179,10 +172,8 @@ def main(argv=None) -> None:
     results = {}
     if args.part in ("all", "timing"):
         results["timing"] = part_timing()
-    if args.part in ("all", "reward"):
-        results["reward"] = part_reward(args.seeds)
-    if args.part in ("all", "lambda"):
-        results["lambda"] = part_lambda(args.seeds)
+    if args.part in ("all", "toy"):
+        results["toy"] = part_toy(args.seeds)
     if args.json:
         args.json.write_text(json.dumps(results, indent=2) + "\n")
 
