@@ -28,6 +28,8 @@ from cli import status as _status  # noqa: E402
 app.command("status")(_status.status_command)
 from cli import view as _view  # noqa: E402
 app.command("view")(_view.view_command)
+from cli import fit as _fit  # noqa: E402
+app.command("fit")(_fit.fit_command)
 
 
 def main() -> None:  # pragma: no cover - console-script entry point
