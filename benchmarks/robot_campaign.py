@@ -35,13 +35,10 @@ PAPER = ["0.85 ± 0.73", "1.20 ± 0.40", "1.40 ± 0.80", "1.60 ± 0.49", "2.00 (
 def one_run(seed: int, iterations: int, work: Path, quick: bool) -> dict:
     logs = work / f"logs_{seed}"
     make_demos(DemoConfig(n=20, seed=seed), logs)
-    opts = {"fit_options": {}, "propose_options": {}}
-    if quick:
-        opts = {"fit_options": {"restarts": 1}, "propose_options": {}}
     t0 = time.perf_counter()
     report = run_demo(work / f"campaign_{seed}",
                       DemoRunConfig(iterations=iterations, seed=seed, logs=logs, recording=False,
-                                    **opts))
+                                    quick=quick))
     rows = [{"iteration": r.iteration, "n": r.n, "mean_tier": r.mean_tier,
              "std_tier": r.std_tier, "mean_reward": r.mean_reward, "n_top": r.n_top}
             for r in report.rows]

@@ -27,13 +27,15 @@ def demo(
                                               "the shipped sample_logs).")] = None,
     recording: Annotated[bool, typer.Option("--recording/--no-recording",
                                             help="Write the Rerun recording.")] = True,
+    quick: Annotated[bool, typer.Option("--quick", help="Small optimiser budget (smoke runs).")
+                     ] = False,
 ) -> None:
     """Run ingest -> fit -> propose -> execute (simulated arm) -> ingest ... and print Table II."""
     from ordirl_batch.demo import SAMPLE_LOGS, DemoRunConfig, run_demo
     from ordirl_batch.sim.teacher import Teacher
 
     cfg = DemoRunConfig(iterations=iterations, seed=seed, n=n, mode=mode,
-                        logs=logs or SAMPLE_LOGS, recording=recording,
+                        logs=logs or SAMPLE_LOGS, recording=recording, quick=quick,
                         teacher=Teacher(noise_var=noise_var, seed=seed))
     total = 1 + 3 * iterations + (1 if recording and iterations else 0)
     columns = (TextColumn("{task.description}"), BarColumn(), TimeElapsedColumn())

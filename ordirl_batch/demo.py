@@ -29,6 +29,11 @@ from ordirl_batch.sim.rollout import LABELS_FILE, TRUTH_FILE
 from ordirl_batch.sim.teacher import Teacher
 
 SAMPLE_LOGS = Path(__file__).resolve().parent.parent / "sample_logs"
+# The loop refits every iteration; the k-fold check is a diagnostic it does not need.
+LOOP_FIT_OPTIONS: dict[str, Any] = {"k_folds": 0}
+# ``quick``: one start of the hyperparameter fit and a lighter UCB search (smoke runs, tests).
+QUICK_FIT_OPTIONS: dict[str, Any] = {"k_folds": 0, "n_restarts": 1}
+QUICK_UCB = {"n_candidates": 128, "n_starts": 2, "maxiter": 30}
 EXECUTIONS_DIR = "executions"
 TABLE_FILE = "demo_table.json"
 
@@ -47,6 +52,7 @@ class DemoRunConfig:
         fit_options, propose_options: extra fields of ``FitConfig`` / ``ProposeConfig`` (a
             smaller optimiser budget in tests, say).
         recording: write the Rerun recording at the end (after a final fit).
+        quick: a small optimiser budget (``QUICK_FIT_OPTIONS``, ``QUICK_UCB``), for smoke runs.
         progress: show progress bars of the stages.
     """
 
@@ -59,6 +65,7 @@ class DemoRunConfig:
     fit_options: Mapping[str, Any] = field(default_factory=dict)
     propose_options: Mapping[str, Any] = field(default_factory=dict)
     recording: bool = True
+    quick: bool = False
     progress: bool = False
 
     def __post_init__(self) -> None:
@@ -73,6 +80,22 @@ class DemoRunConfig:
     @property
     def task(self) -> FoldTask:
         return FoldTask(n_tiers=self.teacher.n_tiers)
+
+    def fit_config(self) -> Any:
+        from ordirl_batch.model.stage import FitConfig
+
+        base = QUICK_FIT_OPTIONS if self.quick else LOOP_FIT_OPTIONS
+        return FitConfig(seed=self.seed, **{**base, **dict(self.fit_options)})
+
+    def propose_config(self, iteration: int) -> Any:
+        from ordirl_batch.acquisition.ucb import UcbOptions
+        from ordirl_batch.propose.config import ProposeConfig
+
+        extra = dict(self.propose_options)
+        if self.quick and "ucb" not in extra:
+            extra["ucb"] = UcbOptions(**QUICK_UCB)
+        return ProposeConfig(mode=self.mode, n=self.n, seed=self.seed * 1000 + iteration,
+                             progress=False, **extra)
 
 
 @dataclass(frozen=True)
@@ -118,8 +141,7 @@ def run_demo(campaign_dir: str | Path, config: DemoRunConfig | None = None,
     """Run the closed loop into a new ``campaign_dir``; returns the Table II analogue."""
     from ordirl_batch.ingest.config import IngestConfig
     from ordirl_batch.ingest.stage import ingest
-    from ordirl_batch.model.stage import FitConfig, fit_campaign
-    from ordirl_batch.propose.config import ProposeConfig
+    from ordirl_batch.model.stage import fit_campaign
     from ordirl_batch.propose.stage import propose
     from ordirl_batch.sim.execute import execute_proposals
 
@@ -138,11 +160,9 @@ def run_demo(campaign_dir: str | Path, config: DemoRunConfig | None = None,
     teacher = config.teacher
     for it in range(1, config.iterations + 1):
         step(f"iteration {it}: fit")
-        fit_campaign(root, FitConfig(seed=config.seed, **dict(config.fit_options)))
+        fit_campaign(root, config.fit_config())
         step(f"iteration {it}: propose {config.n}")
-        report = propose(root, ProposeConfig(mode=config.mode, n=config.n,
-                                             seed=config.seed * 1000 + it, progress=False,
-                                             **dict(config.propose_options)))
+        report = propose(root, config.propose_config(it))
         step(f"iteration {it}: execute and label")
         out = root / EXECUTIONS_DIR / f"iter_{report.iteration:03d}"
         labels = execute_proposals(report.directory, out, task=config.task, teacher=teacher)
@@ -156,7 +176,7 @@ def run_demo(campaign_dir: str | Path, config: DemoRunConfig | None = None,
             note = "no recording: ordirl_batch.view is not installed"
         else:
             step("fit on all episodes and write the Rerun recording")
-            fit_campaign(root, FitConfig(seed=config.seed, **dict(config.fit_options)))
+            fit_campaign(root, config.fit_config())
             recording = write_recording(root, root / RECORDING_FILE)
     atomic.write_json(root / TABLE_FILE, {"rows": [asdict(r) for r in rows],
                                           "seed": config.seed, "mode": config.mode})
