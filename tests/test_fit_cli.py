@@ -1,0 +1,30 @@
+"""``ordirl fit`` from the command line."""
+
+from __future__ import annotations
+
+from typer.testing import CliRunner
+
+from cli.main import app
+from ordirl_batch.campaign import Campaign
+
+
+def test_fit_command_prints_the_report_and_saves_the_model(sample_campaign):
+    camp = sample_campaign(n=10)
+    res = CliRunner().invoke(app, ["fit", "--campaign", str(camp), "--latent-dim", "2",
+                                   "--restarts", "1", "--folds", "2"])
+    assert res.exit_code == 0, res.output
+    for text in ("labelled of 10 episodes", "training accuracy", "2-fold predictive accuracy",
+                 "lengthscales", "output scale", "reconstruction RMSE", "PCA q=2"):
+        assert text in res.output
+    assert (Campaign(camp).model_dir / "metadata.json").is_file()
+
+
+def test_fit_command_errors_are_one_line_and_exit_2(sample_campaign, tmp_path):
+    res = CliRunner().invoke(app, ["fit", "--campaign", str(tmp_path / "missing")])
+    assert res.exit_code == 2
+    assert res.output.strip().startswith("error:") and "Traceback" not in res.output
+    one = sample_campaign(n=5, labels={f"demo_{i:02d}": "1" for i in range(5)})
+    res = CliRunner().invoke(app, ["fit", "--campaign", str(one), "--latent-dim", "2"])
+    assert res.exit_code == 2 and "two different tiers" in res.output
+    assert len(res.output.strip().splitlines()) == 1
+    assert not Campaign(one).model_dir.exists()

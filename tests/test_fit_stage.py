@@ -1,0 +1,121 @@
+"""The model stage on the shipped sample demonstrations: fit, save, load."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from ordirl_batch.campaign import Campaign, tier_index
+from ordirl_batch.errors import InputDataError, ModelError
+from ordirl_batch.model import checkpoint
+from ordirl_batch.model.stage import FitConfig, fit_campaign, load_model
+from ordirl_batch.schemas import validate
+from tests.fixtures.model import FAST_FIT
+
+
+def test_fit_on_sample_logs_saves_a_loadable_model(model_campaign):
+    c = Campaign(model_campaign)
+    df = c.read_dataset()
+    m = load_model(model_campaign)
+    assert m.episode_ids == df["episode_id"].to_list()
+    assert m.Z.shape == (df.height, 3) and m.latent_dim == 3
+    np.testing.assert_array_equal(m.y, tier_index(df))
+    meta = json.loads((c.model_dir / "metadata.json").read_text())
+    validate(meta, "model")
+    assert meta["model_hash"] == m.model_hash and meta["n_episodes"] == df.height
+    assert sum(meta["counts"].values()) == meta["n_labelled"] == int((m.y >= 0).sum())
+    assert set(meta["versions"]) >= {"torch", "gpytorch", "numpy"}
+    assert meta["timings"]["total_s"] > 0 and meta["kfold"]["k"] == 3
+    # The reward was fitted on the labelled latent points and separates the tiers there.
+    assert m.reward.n_train == meta["n_labelled"]
+    assert meta["train_accuracy"] >= 0.6
+
+
+def test_decoder_returns_weights_in_original_units(model_campaign):
+    df = Campaign(model_campaign).read_dataset()
+    W = np.asarray(df["weights"].to_numpy(), dtype=np.float64)
+    m = load_model(model_campaign)
+    mean, var = m.decode(m.Z)
+    assert mean.shape == W.shape and var.shape == W.shape and np.all(var >= 0)
+    np.testing.assert_allclose(mean, W, atol=0.05 * W.std())
+    meta = m.metadata["reconstruction"]
+    assert meta["gplvm_rmse"] < meta["pca_rmse"]
+
+
+def test_save_and_load_give_identical_predictions(model_campaign):
+    a, b = load_model(model_campaign), load_model(model_campaign)
+    Zs = np.random.default_rng(0).normal(size=(6, 3))
+    for u, v in zip(a.reward.predict(Zs), b.reward.predict(Zs), strict=True):
+        np.testing.assert_array_equal(u, v)
+    np.testing.assert_array_equal(a.decode(Zs)[0], b.decode(Zs)[0])
+
+
+def test_fit_is_deterministic_and_matches_what_was_saved(sample_campaign):
+    camp = sample_campaign(n=12)
+    r1 = fit_campaign(camp, FitConfig(latent_dim=2, **FAST_FIT))
+    m1 = load_model(camp)
+    p1 = m1.reward.predict(m1.Z)[0]
+    r2 = fit_campaign(camp, FitConfig(latent_dim=2, **FAST_FIT))
+    assert r1.model_hash == r2.model_hash
+    np.testing.assert_array_equal(load_model(camp).reward.predict(m1.Z)[0], p1)
+
+
+def test_latent_dim_zero_models_the_weights_directly(sample_campaign):
+    camp = sample_campaign(n=10)
+    fit_campaign(camp, FitConfig(latent_dim=0, **FAST_FIT))
+    m = load_model(camp)
+    W = np.asarray(Campaign(camp).read_dataset()["weights"].to_numpy(), dtype=np.float64)
+    np.testing.assert_array_equal(m.Z, W)
+    mean, var = m.decode(m.Z[:2])
+    np.testing.assert_array_equal(mean, W[:2])
+    assert np.all(var == 0) and m.gplvm is None
+    assert m.metadata["reconstruction"] is None
+
+
+def test_unlabelled_episodes_get_latent_points_but_no_reward_label(sample_campaign):
+    camp = sample_campaign(n=12, labels={"demo_03": "", "demo_07": ""})
+    fit_campaign(camp, FitConfig(latent_dim=2, **FAST_FIT))
+    m = load_model(camp)
+    ids = m.episode_ids
+    assert m.y[ids.index("demo_03")] == -1 and m.y[ids.index("demo_07")] == -1
+    assert m.Z.shape == (12, 2) and m.reward.n_train == 10
+
+
+def test_too_few_labels_or_a_single_tier_is_a_clear_error(sample_campaign):
+    df_labels = {f"demo_{i:02d}": "" for i in range(20)}
+    few = sample_campaign(n=8, labels={**df_labels, "demo_00": "0", "demo_01": "2"})
+    with pytest.raises(ModelError, match="2 labelled episode"):
+        fit_campaign(few, FitConfig(latent_dim=2, **FAST_FIT))
+    assert not Campaign(few).model_dir.exists()  # nothing written
+    one = sample_campaign(n=8, labels={f"demo_{i:02d}": "1" for i in range(8)})
+    with pytest.raises(ModelError, match="at least two different tiers"):
+        fit_campaign(one, FitConfig(latent_dim=2, **FAST_FIT))
+    with pytest.raises(ModelError, match="latent dimension"):
+        fit_campaign(sample_campaign(n=6), FitConfig(latent_dim=6, **FAST_FIT))
+
+
+def test_config_checks_itself():
+    with pytest.raises(InputDataError, match="latent_dim"):
+        FitConfig(latent_dim=-1)
+    with pytest.raises(InputDataError, match="k_folds"):
+        FitConfig(k_folds=1)
+
+
+def test_altered_model_folder_is_detected(model_campaign, tmp_path):
+    import shutil
+
+    copy = tmp_path / "camp"
+    shutil.copytree(model_campaign, copy)
+    meta_path = copy / "model" / "metadata.json"
+    meta = json.loads(meta_path.read_text())
+    meta["model_hash"] = "0" * 64
+    meta_path.write_text(json.dumps(meta))
+    with pytest.raises(ModelError, match="model_hash"):
+        load_model(copy)
+    (copy / "model" / checkpoint.REWARD_FILE).write_bytes(b"not a torch file")
+    with pytest.raises(ModelError, match="not readable"):
+        checkpoint.load(copy / "model")
+    with pytest.raises(ModelError, match="no fitted model"):
+        load_model(tmp_path / "nowhere")
