@@ -1,0 +1,89 @@
+"""``propose(campaign_dir, config)`` on the fitted sample campaign: decoding, joint limits, timing,
+reproducibility, iteration numbering."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from ordirl_batch import promp
+from ordirl_batch.campaign import Campaign
+from ordirl_batch.constants import PROPOSAL_METADATA
+from ordirl_batch.errors import CampaignError
+from ordirl_batch.io.mcap_reader import read_episode
+from ordirl_batch.propose.config import ProposeConfig
+from ordirl_batch.propose.record import parse_proposal_record
+from ordirl_batch.propose.stage import propose
+
+FAST = dict(n=3, progress=False)
+
+
+def positions(report):
+    return [read_episode(p.path).positions for p in report.proposals]
+
+
+def test_proposals_are_the_decoded_latent_points_clipped_to_the_data_range(fresh_campaign):
+    from ordirl_batch.model.stage import load_model
+
+    camp = Campaign(fresh_campaign)
+    manifest, df = camp.read_manifest(), camp.read_dataset()
+    fitted = load_model(fresh_campaign)
+    report = propose(fresh_campaign, ProposeConfig(seed=3, **FAST))
+    assert report.iteration == 1 and camp.read_manifest().iteration == 1
+    lo = np.asarray(df["pos_min"].to_list()).min(0)
+    hi = np.asarray(df["pos_max"].to_list()).max(0)
+    batch = json.loads((report.directory / "manifest.json").read_text())
+    n_steps = batch["timing"]["n_steps"]
+    assert batch["timing"]["rate_hz"] == pytest.approx(100.0)  # the sample logs' rate
+    assert batch["timing"]["duration_s"] == pytest.approx(np.median(df["duration_s"].to_numpy()))
+    for p, Y in zip(report.proposals, positions(report), strict=True):
+        z = np.array(p.z)[None]
+        box = batch["search_box"]
+        assert np.all(z >= box["lower"]) and np.all(z <= box["upper"])
+        W, _ = fitted.decode(z)
+        expect = np.clip(promp.trajectory(W, manifest.n_basis, manifest.n_dofs, n_steps)[0], lo, hi)
+        np.testing.assert_allclose(Y, expect, atol=1e-12)
+        rec = parse_proposal_record(read_episode(p.path).metadata[PROPOSAL_METADATA])
+        raw = promp.trajectory(W, manifest.n_basis, manifest.n_dofs, n_steps)[0]
+        assert rec.clipped == bool(np.any((raw < lo - 1e-9) | (raw > hi + 1e-9)))
+        assert rec.limits == "data" and rec.model_hash == fitted.model_hash
+
+
+def test_same_seed_same_batch_and_explore_differs(fitted_campaign_template, tmp_path):
+    import shutil
+
+    zs = []
+    for name, mode in (("a", "exploit"), ("b", "exploit"), ("c", "explore")):
+        root = shutil.copytree(fitted_campaign_template, tmp_path / name)
+        zs.append([p.z for p in propose(root, ProposeConfig(mode=mode, seed=5, **FAST)).proposals])
+    assert zs[0] == zs[1]
+    assert zs[0] != zs[2]
+
+
+def test_urdf_limits_and_iteration_numbering(fresh_campaign):
+    from ordirl_batch.propose.limits import from_urdf
+    from ordirl_batch.sim.arm import ARM_URDF
+
+    camp = Campaign(fresh_campaign)
+    channels = camp.read_manifest().channels
+    lim = from_urdf(ARM_URDF, channels)
+    # An iteration folder left by a crash before the manifest was bumped is skipped, not reused.
+    camp.iteration_dir(1).mkdir(parents=True)
+    report = propose(fresh_campaign, ProposeConfig(urdf=ARM_URDF, **FAST))
+    assert report.iteration == 2 and report.limits_source == "urdf"
+    assert not any(camp.iteration_dir(1).iterdir())
+    for Y in positions(report):
+        assert np.all(Y >= lim.lower - 1e-12) and np.all(Y <= lim.upper + 1e-12)
+    batch = json.loads((report.directory / "manifest.json").read_text())
+    assert batch["limits"]["source"] == "urdf" and batch["limits"]["urdf"] == str(ARM_URDF)
+
+
+def test_model_out_of_date_is_refused(fresh_campaign):
+    camp = Campaign(fresh_campaign)
+    df = camp.read_dataset()
+    camp.write_dataset(df.head(df.height - 1))
+    with pytest.raises(CampaignError, match="ordirl fit"):
+        propose(fresh_campaign, ProposeConfig(**FAST))
+    assert not camp.proposals_dir.exists()
