@@ -72,7 +72,8 @@ def _latent(layout: Layout) -> rrb.Container:
 def _reward(layout: Layout) -> rrb.Container:
     fit = rrb.Tabs(
         rrb.TimeSeriesView(origin="/fit", name="tier and accuracy",
-                           contents=["/fit/mean_tier", "/fit/kfold_accuracy"]),
+                           contents=["/fit/mean_tier", "/fit/kfold_accuracy",
+                                     "/fit/train_accuracy"]),
         rrb.TimeSeriesView(origin="/fit/elbo", name="ELBO"),
         rrb.TimeSeriesView(origin="/fit/lengthscale", name="lengthscales"),
         name="fit diagnostics")

@@ -6,8 +6,8 @@ figures (ELBO, k-fold accuracy, ARD lengthscales, output scale) are logged at th
 each fit the saved model's metadata records.
 
 Entities (``Scalars`` on ``iteration``, ``SeriesLines`` / ``SeriesPoints`` style static):
-    ``/fit/mean_tier``, ``/fit/elbo``, ``/fit/kfold_accuracy``, ``/fit/outputscale``,
-    ``/fit/lengthscale/z<i>``.
+    ``/fit/mean_tier``, ``/fit/elbo``, ``/fit/kfold_accuracy``, ``/fit/kfold_log_likelihood``,
+    ``/fit/train_accuracy``, ``/fit/outputscale``, ``/fit/lengthscale/z<i>``.
 """
 
 from __future__ import annotations
@@ -28,6 +28,8 @@ class FitPoint:
     iteration: int
     elbo: float | None = None
     kfold_accuracy: float | None = None
+    kfold_log_likelihood: float | None = None
+    train_accuracy: float | None = None
     lengthscales: tuple[float, ...] = ()
     outputscale: float | None = None
 
@@ -72,6 +74,12 @@ def log_diagnostics(rec: rr.RecordingStream, tier: np.ndarray, iteration: np.nda
     _scalar(rec, f"{ROOT}/kfold_accuracy", "k-fold accuracy",
             [(f.iteration, f.kfold_accuracy) for f in fits if f.kfold_accuracy is not None],
             (148, 103, 189))
+    _scalar(rec, f"{ROOT}/kfold_log_likelihood", "k-fold log-likelihood",
+            [(f.iteration, f.kfold_log_likelihood) for f in fits
+             if f.kfold_log_likelihood is not None], (23, 190, 207))
+    _scalar(rec, f"{ROOT}/train_accuracy", "training accuracy",
+            [(f.iteration, f.train_accuracy) for f in fits if f.train_accuracy is not None],
+            (188, 189, 34))
     _scalar(rec, f"{ROOT}/outputscale", "output scale",
             [(f.iteration, f.outputscale) for f in fits if f.outputscale is not None],
             (140, 86, 75))

@@ -101,21 +101,27 @@ def _pose_paths(data: ViewData, trajs: list[Trajectory], n_steps: int) -> dict[s
 
 
 def _fit_points(data: ViewData) -> list[diagnostics.FitPoint]:
+    """The saved fit's figures (``model/metadata.json``, schema ``model``) at its iteration.
+
+    ``model/`` holds the last fit only, so earlier fits have no figures to show.
+    """
     model = data.model
     if model is None:
         return []
-    meta = dict(model.metadata or {})
+    meta = model.metadata
     hp = model.reward.hyperparameters
-    elbo = meta.get("elbo", getattr(model.reward, "elbo", None))
-    kfold = meta.get("kfold_accuracy")
-    if isinstance(meta.get("kfold"), dict):
-        kfold = meta["kfold"].get("accuracy", kfold)
-    it = int(meta.get("iteration", data.manifest.iteration))
+    kfold = meta.get("kfold") or {}
+
+    def num(v):
+        return None if v is None else float(v)
+
     return [diagnostics.FitPoint(
-        iteration=it, elbo=None if elbo is None else float(elbo),
-        kfold_accuracy=None if kfold is None else float(kfold),
-        lengthscales=tuple(float(v) for v in np.atleast_1d(hp.get("lengthscale", []))),
-        outputscale=None if hp.get("outputscale") is None else float(hp["outputscale"]))]
+        iteration=int(meta["iteration"]), elbo=num(meta.get("elbo")),
+        kfold_accuracy=num(kfold.get("accuracy")),
+        kfold_log_likelihood=num(kfold.get("log_likelihood")),
+        train_accuracy=num(meta.get("train_accuracy")),
+        lengthscales=tuple(float(v) for v in np.atleast_1d(hp["lengthscale"])),
+        outputscale=num(hp.get("outputscale")))]
 
 
 def _reward_part(model, grid_size: int) -> tuple[list, tuple[int, ...], np.ndarray | None,

@@ -1,0 +1,180 @@
+"""The recording of a real two-iteration campaign: latent space, reward, proposals, diagnostics.
+
+The campaign (``tests/fixtures/view.py``): 12 sample demos ingested, fitted (3-D latent space),
+batch 1 proposed (exploit), labelled and ingested, refitted, batch 2 proposed (explore, Eq. 8) and
+not executed yet. Every value read back is checked against the campaign's own records.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from ordirl_batch.campaign import Campaign, tier_index
+from ordirl_batch.view import style
+from ordirl_batch.view.recording import build_recording
+from tests.fixtures.view import GRID, N_DEMOS, N_PROPOSALS, depth_image, read_rrd
+
+
+@pytest.fixture(scope="module")
+def recorded(full_campaign, tmp_path_factory):
+    from ordirl_batch.model.stage import load_model
+
+    out = tmp_path_factory.mktemp("view_full") / "full.rrd"
+    report = build_recording(full_campaign, out, grid_size=GRID)
+    c = Campaign(full_campaign)
+    m = c.read_manifest()
+    batches = [json.loads((c.iteration_dir(k) / "manifest.json").read_text()) for k in (1, 2)]
+    return report, read_rrd(out), load_model(full_campaign), m, c.read_dataset(m), batches
+
+
+def test_latent_points_grow_per_iteration_with_tiers_and_ids(recorded):
+    report, rrd, model, m, df, _ = recorded
+    e = rrd["/latent/episodes"]
+    assert e.timelines == {"iteration"}
+    its = [t["iteration"] for t, _ in e.columns["Points3D:positions"]]
+    assert its == [0, 1, 2]
+    counts = [len(v) for v in e.values("Points3D:positions")]
+    assert counts == [N_DEMOS, N_DEMOS + N_PROPOSALS, N_DEMOS + N_PROPOSALS]
+    assert e.at("Points3D:labels", "iteration", 2) == list(df["episode_id"])
+    assert e.at("Points3D:class_ids", "iteration", 2) == tier_index(df)
+    np.testing.assert_allclose(np.array(e.at("Points3D:positions", "iteration", 2)),
+                               np.asarray(model.Z), atol=1e-5)
+    assert e.at("Points3D:labels", "iteration", 0) == list(df["episode_id"][:N_DEMOS])
+    # Proposals are the larger points.
+    radii = np.array(e.at("Points3D:radii", "iteration", 2))
+    assert np.all(radii[N_DEMOS:] == style.PROPOSAL_RADIUS)
+    assert np.all(radii[:N_DEMOS] == style.DEMO_RADIUS)
+
+
+def test_reward_slices_hold_the_saved_models_predictions(recorded):
+    report, rrd, model, m, df, _ = recorded
+    assert report.reward_slices == ("z0_z1", "z0_z2", "z1_z2")
+    Z = np.asarray(model.Z)
+    mean_Z, _ = model.reward.predict(Z)
+    best = int(np.argmax(mean_Z))
+    for name in report.reward_slices:
+        axes = rrd[f"/reward/{name}"]
+        ax, ay, anchor = (np.array(axes.values(k)[0]) for k in ("axis_x", "axis_y", "anchor"))
+        i, j = axes.values("dims")[0]
+        np.testing.assert_allclose(anchor, Z[best])
+        assert ax.shape == ay.shape == (GRID,)
+        # Rebuild the grid from the logged axes: row 0 is the largest y.
+        X, Y = np.meshgrid(ax, ay[::-1])
+        P = np.tile(anchor, (GRID * GRID, 1))
+        P[:, i], P[:, j] = X.ravel(), Y.ravel()
+        mean, var = model.reward.predict(P)
+        imgs = {q: depth_image(rrd[f"/reward/{name}/{q}"]) for q in
+                ("mean", "std", "expected_tier")}
+        for img in imgs.values():
+            assert img.shape == (GRID, GRID)
+        np.testing.assert_allclose(imgs["mean"], mean.reshape(GRID, GRID), rtol=1e-5, atol=1e-5)
+        np.testing.assert_allclose(imgs["std"], np.sqrt(var).reshape(GRID, GRID), rtol=1e-5,
+                                   atol=1e-5)
+        np.testing.assert_allclose(imgs["expected_tier"],
+                                   model.reward.expected_tier(P).reshape(GRID, GRID), atol=1e-5)
+        assert imgs["expected_tier"].min() >= 0 and imgs["expected_tier"].max() <= len(m.tiers) - 1
+        # The episodes drawn on the slice: every one, coloured by tier.
+        pts = rrd[f"/reward/{name}/points"]
+        assert pts.values("Points2D:class_ids")[0] == tier_index(df)
+
+
+def test_proposals_scores_match_their_manifests(recorded):
+    _, rrd, model, m, df, batches = recorded
+    pts, scores = rrd["/proposals/points"], rrd["/proposals/scores"]
+    for k, b in zip((1, 2), batches, strict=True):
+        props = sorted(b["proposals"], key=lambda e: e["index"])
+        assert len(props) == N_PROPOSALS
+        assert pts.at("Points3D:labels", "iteration", k) == [p["episode_id"] for p in props]
+        np.testing.assert_allclose(np.array(pts.at("Points3D:positions", "iteration", k)),
+                                   np.array([p["z"] for p in props]), atol=1e-5)
+        for name in ("mu", "sigma", "kappa", "ucb"):
+            np.testing.assert_allclose(scores.at(name, "iteration", k), [p[name] for p in props],
+                                       rtol=1e-12)
+        assert scores.at("episode_id", "iteration", k) == [p["episode_id"] for p in props]
+    # Batch 1 is labelled now: its points carry the tiers the teacher gave.
+    tiers = dict(zip(df["episode_id"], tier_index(df), strict=True))
+    ids1 = [p["episode_id"] for p in sorted(batches[0]["proposals"], key=lambda e: e["index"])]
+    assert pts.at("Points3D:class_ids", "iteration", 1) == [tiers[i] for i in ids1]
+    # Batch 2 is pending: unlabelled class.
+    assert pts.at("Points3D:class_ids", "iteration", 2) == [len(m.tiers)] * N_PROPOSALS
+
+
+def test_acquisition_surface_only_for_the_saved_models_batch(recorded):
+    report, rrd, model, m, df, batches = recorded
+    b1, b2 = batches
+    assert b1["model_hash"] != model.model_hash == b2["model_hash"]
+    table = rrd["/proposals/table"]
+    assert "not the saved model's" in table.at("TextDocument:text", "iteration", 1)[0]
+    assert "reproduced" in table.at("TextDocument:text", "iteration", 2)[0]
+    assert any("batch 1: acquisition surface not drawn" in n for n in report.notes)
+    first = min(b2["proposals"], key=lambda e: e["index"])
+    for name in report.reward_slices:
+        e = rrd[f"/proposals/acquisition/{name}/ucb"]
+        assert [t["iteration"] for t, _ in e.columns["DepthImage:buffer"]] == [2]
+        ucb = depth_image(e)
+        assert ucb.shape == (32, 32)
+        # The first pick maximises UCB over the box: no grid point of a slice through it beats it.
+        assert ucb.max() <= first["ucb"] + 1e-4 * max(1.0, abs(first["ucb"]))
+        kappa = depth_image(rrd[f"/proposals/acquisition/{name}/kappa"])  # Eq. 8: explore
+        assert kappa.min() >= 0 and kappa.max() <= 10.0 + 1e-6
+
+
+def test_pending_proposals_are_drawn_from_their_mcaps(recorded):
+    report, rrd, model, m, df, batches = recorded
+    assert report.n_pending == N_PROPOSALS
+    ids2 = [p["episode_id"] for p in batches[1]["proposals"]]
+    for eid in ids2:
+        e = rrd[f"/trajectories/joints/{m.channels[0]}/{eid}"]
+        assert len(e.values("Scalars:scalars")) == 101
+        assert e.values("SeriesLines:widths")[0] == [style.PROPOSAL_WIDTH]
+        assert f"/trajectories/ee/{eid}" in rrd.entities
+
+
+def test_fit_diagnostics_per_iteration(recorded):
+    _, rrd, model, m, df, _ = recorded
+    t = np.array(tier_index(df))
+    it = df["iteration"].to_numpy()
+    mt = rrd["/fit/mean_tier"]
+    assert [tm["iteration"] for tm, _ in mt.columns["Scalars:scalars"]] == [0, 1]
+    np.testing.assert_allclose([v[0] for v in mt.values("Scalars:scalars")],
+                               [t[it == 0].mean(), t[it == 1].mean()])
+    ls = model.reward.hyperparameters["lengthscale"]
+    for i, v in enumerate(ls):
+        got = rrd[f"/fit/lengthscale/z{i}"].values("Scalars:scalars")
+        assert got[-1][0] == pytest.approx(v)
+    elbo = rrd["/fit/elbo"].values("Scalars:scalars")
+    assert np.isfinite(elbo[-1][0])
+
+
+def test_blueprint_lays_out_every_part(recorded):
+    report, rrd, *_ = recorded
+    names = set(rrd.view_names)
+    assert {"end-effector paths", "latent space", "proposals", "ELBO", "lengthscales"} <= names
+    for s in report.reward_slices:
+        assert {f"reward mean {s}", f"reward std {s}", f"expected tier {s}", f"UCB {s}",
+                f"kappa {s}"} <= names
+
+
+def test_two_dimensional_latent_space_is_drawn_whole(ingested_campaign, copy_campaign, tmp_path):
+    from ordirl_batch.model.stage import load_model
+
+    from tests.fixtures.view import fit
+
+    campaign = copy_campaign(ingested_campaign)
+    fit(campaign, latent_dim=2)
+    report = build_recording(campaign, tmp_path / "v2.rrd", grid_size=GRID)
+    assert report.latent_dim == 2 and report.reward_slices == ("z0_z1",)
+    rrd = read_rrd(tmp_path / "v2.rrd")
+    model = load_model(campaign)
+    Z = np.asarray(model.Z)
+    e = rrd["/latent/episodes"]
+    np.testing.assert_allclose(np.array(e.values("Points2D:positions")[-1]), Z, atol=1e-5)
+    # The whole space: every episode falls inside the image, none on a slice's edge.
+    px = np.array(rrd["/reward/z0_z1/points"].values("Points2D:positions")[0])
+    assert np.all((px > 0.5) & (px < GRID - 0.5))
+    assert depth_image(rrd["/reward/z0_z1/mean"]).shape == (GRID, GRID)
+    assert not rrd.under("/proposals")
+    assert "latent space" in rrd.view_names
