@@ -42,3 +42,29 @@ def test_iv_a_quick_runs_algorithm_1_for_both_policies(tmp_path):
 def test_bad_arguments_exit_cleanly():
     with pytest.raises(SystemExit):
         paper_iv_d.main(["--seeds", "0"])
+
+
+def test_iv_b_quick_runs_the_latent_loop_for_both_policies(tmp_path):
+    from benchmarks import paper_iv_b
+
+    res = paper_iv_b.main(["--quick", "--seeds", "1", "--out", str(tmp_path)])
+    assert (tmp_path / "paper_iv_b_quick.json").exists()
+    assert {p for p in res["plots"]} == {"paper_iv_b_quick_fig3.png", "paper_iv_b_quick_fig4.png"}
+    (C,) = res["tiers"]
+    for policy in paper_iv_b.POLICIES:
+        (run,) = res["runs"][C][policy]
+        assert len(run["added_rewards"]) == len(run["added_tiers"]) == res["n_added"]
+        assert np.all(np.array(run["added_rewards"]) <= 0)  # minus squared distances
+        assert len(run["mse"]) == res["n_added"] + 1
+        assert np.all(np.isfinite(run["mse"])) and min(run["mse"]) > 0
+
+
+def test_iv_c_quick_reuses_the_robot_campaign(tmp_path):
+    from benchmarks import paper_iv_c
+
+    res = paper_iv_c.main(["--quick", "--seeds", "1", "--out", str(tmp_path)])
+    assert (tmp_path / "robot_campaign.json").exists()
+    assert (tmp_path / "paper_iv_c_quick.json").exists()
+    assert [r["iteration"] for r in res["table_ii"]] == [0, 1]
+    assert res["table_ii"][0]["paper_mean_tier"] == 0.85
+    assert 0.0 <= res["table_ii"][0]["mean_tier"] <= 2.0
