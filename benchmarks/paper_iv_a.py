@@ -178,8 +178,13 @@ def main(argv: Sequence[str] | None = None) -> dict:
     ucb = UcbOptions(n_candidates=64, n_starts=2, maxiter=20) if args.quick else UcbOptions()
     snapshot_step = min(4, n_added - 1)
     t0 = time.perf_counter()
-    runs = {p: [run_seed(task, s, p, args.lambda_, n_added, model_kw, ucb, snapshot_step)
-                for s in range(args.seeds)] for p in POLICIES}
+    runs = {p: [] for p in POLICIES}
+    for s in range(args.seeds):
+        for p in POLICIES:
+            runs[p].append(run_seed(task, s, p, args.lambda_, n_added, model_kw, ucb,
+                                    snapshot_step))
+            print(f"seed {s}, {p}: added {[round(a['z'], 2) for a in runs[p][-1]['added']]}",
+                  file=sys.stderr, flush=True)
     summary = summarise(task, runs, args.delta)
     top = task.tiers(np.linspace(task.lower, task.upper, 2001)) == task.n_tiers - 1
     res = {"alpha": task.alpha, "top_tier_share_of_domain": float(top.mean()),

@@ -128,6 +128,9 @@ def run(args) -> dict:
                     continue
                 runs[C][p].append(run_policy(task, space, y0, p, seed, n_added, args.lambda_, Zs,
                                              truth_s, model_kw, ucb))
+                print(f"seed {seed}, {C} tiers, {p}: mean added reward "
+                      f"{np.mean(runs[C][p][-1]['added_rewards']):.3f}", file=sys.stderr,
+                      flush=True)
     summary = {}
     for C in tiers:
         summary[C] = {}
