@@ -32,8 +32,10 @@ SAMPLE_LOGS = Path(__file__).resolve().parent.parent / "sample_logs"
 # The loop refits every iteration; the k-fold check is a diagnostic it does not need.
 LOOP_FIT_OPTIONS: dict[str, Any] = {"k_folds": 0}
 # ``quick``: one start of the hyperparameter fit and a lighter UCB search (smoke runs, tests).
-QUICK_FIT_OPTIONS: dict[str, Any] = {"k_folds": 0, "n_restarts": 1}
+QUICK_FIT_OPTIONS: dict[str, Any] = {"k_folds": 0, "n_restarts": 1, "max_iter": 100,
+                                     "gplvm_max_iter": 150}
 QUICK_UCB = {"n_candidates": 128, "n_starts": 2, "maxiter": 30}
+QUICK_GRID = 16  # reward image side in the recording
 EXECUTIONS_DIR = "executions"
 TABLE_FILE = "demo_table.json"
 
@@ -52,7 +54,8 @@ class DemoRunConfig:
         fit_options, propose_options: extra fields of ``FitConfig`` / ``ProposeConfig`` (a
             smaller optimiser budget in tests, say).
         recording: write the Rerun recording at the end (after a final fit).
-        quick: a small optimiser budget (``QUICK_FIT_OPTIONS``, ``QUICK_UCB``), for smoke runs.
+        quick: a small budget (``QUICK_FIT_OPTIONS``, ``QUICK_UCB``, ``QUICK_GRID``), for smoke
+            runs.
         progress: show progress bars of the stages.
     """
 
@@ -177,7 +180,8 @@ def run_demo(campaign_dir: str | Path, config: DemoRunConfig | None = None,
         else:
             step("fit on all episodes and write the Rerun recording")
             fit_campaign(root, config.fit_config())
-            recording = write_recording(root, root / RECORDING_FILE)
+            grid = {"grid_size": QUICK_GRID} if config.quick else {}
+            recording = write_recording(root, root / RECORDING_FILE, **grid)
     atomic.write_json(root / TABLE_FILE, {"rows": [asdict(r) for r in rows],
                                           "seed": config.seed, "mode": config.mode})
     return DemoReport(root, tuple(rows), recording, time.perf_counter() - t0, note)
