@@ -40,12 +40,24 @@ class SliceValues:
     expected_tier: np.ndarray
 
 
+def expected_tier(reward, mean: np.ndarray, var: np.ndarray) -> np.ndarray:
+    """``E[o] = sum_k k p(o = k)`` from the closed-form predictive marginal of the model's own
+    likelihood at latent means and variances ``(m,)`` (what ``reward.expected_tier`` computes,
+    without a second ``predict``)."""
+    import torch
+
+    with torch.no_grad():
+        logp = reward.likelihood.marginal_log_probs(torch.as_tensor(mean, dtype=torch.float64),
+                                                    torch.as_tensor(var, dtype=torch.float64))
+    return logp.exp().numpy() @ np.arange(reward.n_classes, dtype=np.float64)
+
+
 def evaluate(reward, slices: Sequence[Slice]) -> list[SliceValues]:
-    """``reward.predict`` and ``reward.expected_tier`` on every slice's points."""
+    """``reward.predict`` and the expected tier on every slice's points."""
     out = []
     for s in slices:
         mean, var = reward.predict(s.points)
-        et = reward.expected_tier(s.points)
+        et = expected_tier(reward, mean, var)
         out.append(SliceValues(s, s.to_image(mean), s.to_image(np.sqrt(np.maximum(var, 0.0))),
                                s.to_image(et)))
     return out
