@@ -68,3 +68,18 @@ def test_iv_c_quick_reuses_the_robot_campaign(tmp_path):
     assert [r["iteration"] for r in res["table_ii"]] == [0, 1]
     assert res["table_ii"][0]["paper_mean_tier"] == 0.85
     assert 0.0 <= res["table_ii"][0]["mean_tier"] <= 2.0
+
+
+def test_iv_c_reuse_reads_a_campaign_json_without_rerunning(tmp_path):
+    from benchmarks import paper_iv_c
+
+    rows = [{"iteration": i, "mean_tier": t, "ci95_tier": 0.1, "share_full_batch": f}
+            for i, t, f in [(0, 0.8, None), (1, 1.4, 0.2), (2, 1.9, 0.6)]]
+    src = tmp_path / "robot_campaign.json"
+    src.write_text(json.dumps({"seeds": 3, "quick": False, "per_iteration": rows,
+                               "median_first_full": 2.0, "aim_met": True}))
+    res = paper_iv_c.main(["--reuse", str(src), "--out", str(tmp_path)])
+    saved = json.loads((tmp_path / "paper_iv_c.json").read_text())
+    assert saved["table_ii"] == res["table_ii"]
+    assert [r["paper_mean_tier"] for r in res["table_ii"]] == [0.85, 1.20, 1.40]
+    assert res["seeds"] == 3 and res["median_first_full"] == 2.0
