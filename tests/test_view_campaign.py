@@ -15,7 +15,7 @@ import pytest
 from ordirl_batch.campaign import Campaign, tier_index
 from ordirl_batch.view import style
 from ordirl_batch.view.recording import build_recording
-from tests.fixtures.view import GRID, N_DEMOS, N_PROPOSALS, depth_image, read_rrd
+from tests.fixtures.view import GRID, N_DEMOS, N_PROPOSALS, depth_image, fit, read_rrd
 
 
 @pytest.fixture(scope="module")
@@ -161,8 +161,6 @@ def test_blueprint_lays_out_every_part(recorded):
 def test_two_dimensional_latent_space_is_drawn_whole(ingested_campaign, copy_campaign, tmp_path):
     from ordirl_batch.model.stage import load_model
 
-    from tests.fixtures.view import fit
-
     campaign = copy_campaign(ingested_campaign)
     fit(campaign, latent_dim=2)
     report = build_recording(campaign, tmp_path / "v2.rrd", grid_size=GRID)
@@ -178,3 +176,24 @@ def test_two_dimensional_latent_space_is_drawn_whole(ingested_campaign, copy_cam
     assert depth_image(rrd["/reward/z0_z1/mean"]).shape == (GRID, GRID)
     assert not rrd.under("/proposals")
     assert "latent space" in rrd.view_names
+
+
+def test_episodes_ingested_after_the_fit_are_left_out_of_the_latent_space(stale_campaign,
+                                                                          tmp_path):
+    from ordirl_batch.model.stage import load_model
+
+    report = build_recording(stale_campaign, tmp_path / "s.rrd", grid_size=GRID)
+    assert any(f"{N_PROPOSALS} episode(s) ingested after the last fit" in n for n in report.notes)
+    rrd = read_rrd(tmp_path / "s.rrd")
+    model = load_model(stale_campaign)
+    e = rrd["/latent/episodes"]
+    assert e.at("Points3D:labels", "iteration", 1) == list(model.episode_ids)
+    assert len(rrd.under("/trajectories/ee")) == N_DEMOS + N_PROPOSALS
+    # Batch 1 came from this very model: its (exploit, kappa = 2) surface is drawn.
+    (batch,) = [json.loads((stale_campaign / "proposals" / "iter_001" / "manifest.json")
+                           .read_text())]
+    assert batch["model_hash"] == model.model_hash and batch["kappa"] == 2.0
+    first = min(batch["proposals"], key=lambda p: p["index"])
+    ucb = depth_image(rrd["/proposals/acquisition/z0_z1/ucb"])
+    assert ucb.max() <= first["ucb"] + 1e-4 * max(1.0, abs(first["ucb"]))
+    assert "/proposals/acquisition/z0_z1/kappa" not in rrd.entities  # fixed kappa: no image

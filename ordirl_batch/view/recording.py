@@ -159,7 +159,8 @@ def build_recording(campaign_dir: str | Path, out_path: str | Path | None = None
     """
     data = load_view_data(campaign_dir)
     out = Path(out_path) if out_path is not None else Campaign(campaign_dir).recording_path
-    report = RecordingReport(path=out, n_episodes=len(data.episodes), n_batches=len(data.batches))
+    report = RecordingReport(path=out, n_episodes=len(data.episodes), n_batches=len(data.batches),
+                             notes=list(data.notes))
     m, ep, model = data.manifest, data.episodes, data.model
     tiers = m.tiers
 
@@ -186,10 +187,14 @@ def build_recording(campaign_dir: str | Path, out_path: str | Path | None = None
                             "(run `ordirl fit`)")
     if not dims and data.batches:  # proposals without a saved model: draw their own dims
         dims = slice_dims(data.batches[-1].z.shape[1])
-    best = None
-    if trajs:
-        order = (mean_at_Z if mean_at_Z is not None else ep.tier.astype(np.float64))
-        best = trajs[int(np.argmax(order))] if len(order) else trajs[-1]
+    # The model's episodes (dataset rows; episodes ingested after the fit are not among them).
+    rows = data.model_rows if model is not None else np.zeros(0, dtype=np.int64)
+    m_ids, m_tier, m_it = [ep.ids[r] for r in rows], ep.tier[rows], ep.iteration[rows]
+    best = None  # the episode the robot model plays: highest predicted reward, else tier
+    if mean_at_Z is not None:
+        best = trajs[int(rows[anchor])]
+    elif len(ep):
+        best = trajs[int(np.argmax(ep.tier))]
     # Eq. (8) counts the labelled samples (the Data of Algorithm 1), as `propose` does.
     labelled = None if model is None else np.asarray(model.Z)[np.asarray(model.y) >= 0]
     surfaces = {b.iteration: proposals.acquisition_surface(b, model, labelled, dims,
@@ -216,9 +221,9 @@ def build_recording(campaign_dir: str | Path, out_path: str | Path | None = None
             trajectories.log_trajectories(rec, trajs, m.channels, tiers, chain=chain,
                                           animate=best, ee_override=poses or None)
             if model is not None:
-                latent.log_latent(rec, model.Z, ep.ids, ep.tier, ep.iteration, tiers, dims,
+                latent.log_latent(rec, model.Z, m_ids, m_tier, m_it, tiers, dims,
                                   mean=mean_at_Z, last_iteration=data.last_iteration)
-                reward.log_reward(rec, values, model.Z, ep.ids, ep.tier, tiers, ep.ids[anchor])
+                reward.log_reward(rec, values, model.Z, m_ids, m_tier, tiers, m_ids[anchor])
             if data.batches:
                 proposals.log_proposals(rec, data.batches, tiers, dims, tier_of, surfaces)
             diagnostics.log_diagnostics(rec, ep.tier, ep.iteration, _fit_points(data))

@@ -91,7 +91,9 @@ class ViewData:
     Attributes:
         root: the campaign folder; manifest: its :class:`Manifest`; episodes: the dataset rows;
         model: the saved ``FittedModel`` (``None`` before the first ``ordirl fit``);
-        batches: the proposal batches in iteration order.
+        batches: the proposal batches in iteration order;
+        model_rows: dataset row of each of the model's episodes ``(N_model,)`` (episodes
+        ingested after the fit have none); notes: what the user should know.
     """
 
     root: Path
@@ -99,6 +101,8 @@ class ViewData:
     episodes: Episodes
     model: Any
     batches: tuple[ProposalBatch, ...]
+    model_rows: np.ndarray | None = None
+    notes: tuple[str, ...] = ()
 
     @property
     def tiers(self) -> tuple[str, ...]:
@@ -178,17 +182,28 @@ def load_view_data(campaign_dir: str | Path) -> ViewData:
     campaign = Campaign(campaign_dir)
     manifest = campaign.read_manifest()
     episodes = _episodes(campaign, manifest)
-    model = None
+    model, rows, notes = None, None, []
     if campaign.model_dir.is_dir():
         from ordirl_batch.model.stage import load_model  # a saved model is optional
 
         model = load_model(campaign.root)
-        if tuple(model.episode_ids) != episodes.ids:
-            raise CampaignError("the saved model was fitted on other episodes than dataset.parquet "
-                                "holds (run `ordirl fit` again)", campaign.model_dir)
+        position = {e: i for i, e in enumerate(episodes.ids)}
+        unknown = [e for e in model.episode_ids if e not in position]
+        if unknown:
+            notes.append(f"the saved model was fitted on episodes the dataset no longer holds "
+                         f"({', '.join(unknown[:3])}): latent space, reward and diagnostics left "
+                         f"out (run `ordirl fit`)")
+            model = None
+        else:
+            rows = np.asarray([position[e] for e in model.episode_ids], dtype=np.int64)
+            late = len(episodes) - rows.size
+            if late:
+                notes.append(f"{late} episode(s) ingested after the last fit are not in the "
+                             f"latent space (run `ordirl fit`)")
     batches = []
     if campaign.proposals_dir.is_dir():
         for folder in sorted(campaign.proposals_dir.glob("iter_[0-9][0-9][0-9]")):
             if folder.is_dir() and (folder / "manifest.json").is_file():
                 batches.append(read_batch(folder))
-    return ViewData(campaign.root, manifest, episodes, model, tuple(batches))
+    return ViewData(campaign.root, manifest, episodes, model, tuple(batches), rows,
+                    tuple(notes))
