@@ -30,7 +30,7 @@ def propose_command(campaign: CampaignDir = Path("campaign"), mode: Mode = "expl
     from ordirl_batch.propose.config import DEFAULT_LAMBDA, ProposeConfig
     from ordirl_batch.propose.stage import propose
 
-    torch.set_num_threads(min(2, torch.get_num_threads()))
+    torch.set_num_threads(1)  # small matrices: threads only add overhead
     if lambda_ is not None and mode != "explore":
         raise InputDataError(f"--lambda {lambda_} applies to --mode explore only "
                              f"(the variable kappa of Eq. 8), not --mode {mode}")
@@ -39,11 +39,12 @@ def propose_command(campaign: CampaignDir = Path("campaign"), mode: Mode = "expl
                            seed=seed, urdf=urdf)
     report = propose(campaign, config)
     out.print(f"iteration {report.iteration} ({report.mode}): {len(report.proposals)} proposals "
-              f"in {report.directory} ({report.elapsed_s:.1f} s)")
+              f"in {report.directory} ({report.elapsed_s:.1f} s)", soft_wrap=True)
     for p in report.proposals:
         z = ", ".join(f"{v:+.3f}" for v in p.z)
         flag = "  clipped" if p.clipped else ""
         out.print(f"  {p.episode_id}  z=({z})  mu={p.mu:.3f}  sigma={p.sigma:.3f}  "
-                  f"kappa={p.kappa:.2f}  ucb={p.ucb:.3f}  likely {p.believed_tier}{flag}")
+                  f"kappa={p.kappa:.2f}  ucb={p.ucb:.3f}  likely {p.believed_tier}{flag}",
+                  soft_wrap=True)
     out.print(f"joint limits: {report.limits_source}; fill in {report.labels_template} after "
-              f"the runs, then `ordirl ingest`")
+              f"the runs, then `ordirl ingest`", soft_wrap=True)

@@ -57,9 +57,9 @@ class UcbOptions:
         min_separation: smallest distance to an avoided point, in unit-box coordinates.
     """
 
-    n_candidates: int = 512
-    n_starts: int = 6
-    maxiter: int = 60
+    n_candidates: int = 2048  # scoring is cheap; each L-BFGS-B step costs ~1 ms of overhead
+    n_starts: int = 3
+    maxiter: int = 25
     min_separation: float = 0.05
 
     def __post_init__(self) -> None:

@@ -12,7 +12,7 @@ import numpy as np
 import polars as pl
 
 from ordirl_batch import promp
-from ordirl_batch.errors import CampaignError, OrdirlError
+from ordirl_batch.errors import CampaignError
 from ordirl_batch.propose.limits import JointLimits
 
 
@@ -32,25 +32,44 @@ class Timing:
         return np.round(np.arange(self.n_steps) * (1e9 / self.rate_hz)).astype(np.int64)
 
 
-def recorded_rate(paths: Sequence[str | Path]) -> float | None:
-    """Median message rate (Hz) of the first readable files among ``paths`` (up to 5), from
-    their timestamps; None when none can be read."""
+def _summary_rate(path: str | Path, topic: str) -> float | None:
+    """``(count - 1) / (end - start)`` of ``topic`` from the MCAP summary (no message is read)."""
+    from mcap.reader import make_reader
+
+    with open(path, "rb") as f:
+        summary = make_reader(f).get_summary()
+    if summary is None or summary.statistics is None:
+        return None
+    stats = summary.statistics
+    ids = [cid for cid, ch in summary.channels.items() if ch.topic == topic]
+    count = sum(stats.channel_message_counts.get(cid, 0) for cid in ids)
+    span = (stats.message_end_time - stats.message_start_time) / 1e9
+    return (count - 1) / span if count > 1 and span > 0 else None
+
+
+def recorded_rate(paths: Sequence[str | Path], topic: str) -> float | None:
+    """Median message rate (Hz) on ``topic`` of the first readable files among ``paths`` (up
+    to 3), from their MCAP summaries (or their timestamps); None when none can be read."""
     from ordirl_batch.io.mcap_reader import read_episode
 
     rates = []
     for path in paths:
-        if len(rates) == 5:
+        if len(rates) == 3:
             break
         try:
-            t = read_episode(path).t
-        except (OrdirlError, OSError):
+            rate = _summary_rate(path, topic)
+            if rate is None:
+                t = read_episode(path, topic).t
+                dt = float(np.median(np.diff(t))) if t.shape[0] > 1 else 0.0
+                rate = 1.0 / dt if dt > 0 else None
+        except Exception:  # noqa: BLE001 - a moved or damaged source only loses this estimate
             continue
-        if t.shape[0] > 1 and np.median(np.diff(t)) > 0:
-            rates.append(1.0 / float(np.median(np.diff(t))))
+        if rate is not None:
+            rates.append(rate)
     return float(np.median(rates)) if rates else None
 
 
-def timing_from_dataset(df: pl.DataFrame) -> Timing:
+def timing_from_dataset(df: pl.DataFrame, topic: str) -> Timing:
     """The demos' rate and the median duration of their moving part (``duration_s``).
 
     The rate is read from the demonstrations' source files (iteration 0 first) when they are
@@ -62,7 +81,7 @@ def timing_from_dataset(df: pl.DataFrame) -> Timing:
     if rows.height == 0:
         raise CampaignError("no episode with a positive duration to take the proposals' rate from")
     dur = rows["duration_s"].to_numpy().astype(np.float64)
-    rate = recorded_rate(rows.sort("iteration")["source"].to_list())
+    rate = recorded_rate(rows.sort("iteration")["source"].to_list(), topic)
     if rate is None:
         rate = float(np.median((rows["n_samples"].to_numpy().astype(np.float64) - 1.0) / dur))
     return Timing(rate_hz=rate, duration_s=float(np.median(dur)))
