@@ -49,7 +49,7 @@ def kappa_rule(policy: str, X: np.ndarray, box: SearchBox, lambda_: float):
 
 
 def run_seed(task: ProjectileTask, seed: int, policy: str, lambda_: float, n_added: int,
-             model_kw: dict, ucb: UcbOptions, snapshot_step: int) -> dict:
+             model_kw: dict, ucb: UcbOptions, snapshot_step: int, refit_every: int) -> dict:
     """Algorithm 1 with real feedback. Returns the added pitches, tiers and model snapshots."""
     from ordirl_batch import OrdinalGP
 
@@ -60,8 +60,12 @@ def run_seed(task: ProjectileTask, seed: int, policy: str, lambda_: float, n_add
     grid = np.linspace(task.lower, task.upper, 200)[:, None]
     snaps = {}
     added = []
+    model = None
     for s in range(n_added):
-        model = OrdinalGP(task.n_tiers, sigma=0.25, seed=seed, **model_kw).fit(X, y)
+        if s % refit_every == 0:  # hyperparameters re-learned; in between, the new label is
+            model = OrdinalGP(task.n_tiers, sigma=0.25, seed=seed, **model_kw).fit(X, y)
+        else:  # added with the hyperparameters held (the exact posterior update)
+            model = model.condition_on(X[-1:], y[-1:])
         rule = kappa_rule(policy, X, box, lambda_)
         if s in (0, snapshot_step):
             u, mu, sd, kappa = ucb_values(model, grid, rule)
@@ -72,7 +76,7 @@ def run_seed(task: ProjectileTask, seed: int, policy: str, lambda_: float, n_add
         X, y = np.vstack([X, z]), np.append(y, task.tiers(z))  # Algorithm 1, lines 5-7
         added.append({"z": float(point.z[0]), "tier": int(y[-1]), "kappa": point.kappa,
                       "mu": point.mu, "sigma": point.sigma})
-    final = OrdinalGP(task.n_tiers, sigma=0.25, seed=seed, **model_kw).fit(X, y)
+    final = model.condition_on(X[-1:], y[-1:])
     mu, var = final.predict(grid)
     snaps["final"] = {"mu": mu, "sigma": np.sqrt(var), "X": X[:, 0].copy(), "y": y.copy()}
     return {"added": added, "init_X": X[:N_INIT, 0], "init_y": y[:N_INIT], "snapshots": snaps,
@@ -162,6 +166,7 @@ def plot(task: ProjectileTask, runs: dict, out: Path, snapshot_step: int, stem: 
 
 def main(argv: Sequence[str] | None = None) -> dict:
     args = parse_args(__doc__.splitlines()[0], default_seeds=10, argv=argv, extra={
+        "--refit-every": {"type": int, "default": 5, "help": "hyperparameter refit period"},
         "--delta": {"type": float, "default": 0.05, "help": "distance to an optimum (rad)"},
         "--alpha": {"type": float, "default": ProjectileTask.alpha,
                     "help": "the lower optimal pitch (the task's default unless given)"},
@@ -182,12 +187,13 @@ def main(argv: Sequence[str] | None = None) -> dict:
     for s in range(args.seeds):
         for p in POLICIES:
             runs[p].append(run_seed(task, s, p, args.lambda_, n_added, model_kw, ucb,
-                                    snapshot_step))
+                                    snapshot_step, args.refit_every))
             print(f"seed {s}, {p}: added {[round(a['z'], 2) for a in runs[p][-1]['added']]}",
                   file=sys.stderr, flush=True)
     summary = summarise(task, runs, args.delta)
     top = task.tiers(np.linspace(task.lower, task.upper, 2001)) == task.n_tiers - 1
-    res = {"alpha": task.alpha, "top_tier_share_of_domain": float(top.mean()),
+    res = {"alpha": task.alpha, "refit_every": args.refit_every,
+           "top_tier_share_of_domain": float(top.mean()),
            "middle_tier": int(task.tiers(np.array([np.pi / 4]))[0]), "optima": task.optima,
            "delta": args.delta, "lambda": args.lambda_,
            "n_init": N_INIT, "n_added": n_added, "seeds": args.seeds, "summary": summary,

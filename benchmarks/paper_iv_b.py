@@ -5,8 +5,10 @@ basis functions per DoF), a GPLVM latent space of the weights (Matern 3/2, ``--l
 the Eq. (10) tiers of the true rewards. Then 10 samples are added one at a time by Algorithm 1
 with real feedback: fit the ordinal GP on the latent points, maximise UCB over the latent search
 box (the project's maximiser; kappa = 2 for exploit, Eq. (8) for explore), decode the pick
-(GPLVM mean -> weights -> trajectory), score its true reward and tier, refit. The GPLVM stays
-fixed (it is the projection Pi of Algorithm 1).
+(GPLVM mean -> weights -> trajectory), score its true reward and tier, update the model
+(hyperparameters refitted every ``--refit-every`` samples, default 5; in between the labelled
+sample is added by ``condition_on``, as in ``paper_iv_a.py``). The GPLVM stays fixed (it is the
+projection Pi of Algorithm 1).
 
 Table I: mean true reward of the added samples, explore against exploit, for 2, 3 and 5 tiers.
 Fig. 4: MSE between the model's mean reward and the true reward of the decoded trajectory over
@@ -14,7 +16,7 @@ Fig. 4: MSE between the model's mean reward and the true reward of the decoded t
 tier scale with the truth clipped to the range Eq. (10) can express (``[-0.5, C - 0.5]``); the
 unclipped figure is in the JSON as ``mse_unclipped``.
 
-    .venv/bin/python benchmarks/paper_iv_b.py --seeds 5
+    .venv/bin/python benchmarks/paper_iv_b.py --seeds 3
 """
 
 from __future__ import annotations
@@ -74,7 +76,7 @@ class LatentSpace:
 
 def run_policy(task: ViaPointTask, space: LatentSpace, y0: np.ndarray, policy: str, seed: int,
                n_added: int, lambda_: float, Zs: np.ndarray, truth_s: np.ndarray,
-               model_kw: dict, ucb: UcbOptions) -> dict:
+               model_kw: dict, ucb: UcbOptions, refit_every: int) -> dict:
     from ordirl_batch import OrdinalGP
 
     box = SearchBox.from_points(space.Z)
@@ -82,8 +84,12 @@ def run_policy(task: ViaPointTask, space: LatentSpace, y0: np.ndarray, policy: s
     rng = rng_for(2, seed, task.n_tiers, POLICIES.index(policy))
     lo, hi = -0.5, task.n_tiers - 0.5
     mse, mse_raw, rewards = [], [], []
+    model = None
     for s in range(n_added + 1):
-        model = OrdinalGP(task.n_tiers, sigma=0.25, seed=seed, **model_kw).fit(Z, y)
+        if s % refit_every == 0 and s < n_added:  # hyperparameters re-learned
+            model = OrdinalGP(task.n_tiers, sigma=0.25, seed=seed, **model_kw).fit(Z, y)
+        else:  # the new labelled sample added with the hyperparameters held
+            model = model.condition_on(Z[-1:], y[-1:])
         mu, _ = model.predict(Zs)
         mse.append(float(np.mean((mu - np.clip(truth_s, lo, hi)) ** 2)))  # Fig. 4
         mse_raw.append(float(np.mean((mu - truth_s) ** 2)))
@@ -127,7 +133,7 @@ def run(args) -> dict:
                 if np.unique(y0).size < 2:
                     continue
                 runs[C][p].append(run_policy(task, space, y0, p, seed, n_added, args.lambda_, Zs,
-                                             truth_s, model_kw, ucb))
+                                             truth_s, model_kw, ucb, args.refit_every))
                 print(f"seed {seed}, {C} tiers, {p}: mean added reward "
                       f"{np.mean(runs[C][p][-1]['added_rewards']):.3f}", file=sys.stderr,
                       flush=True)
@@ -142,7 +148,8 @@ def run(args) -> dict:
                 "mse_curve": mse.mean(0), "mse_drop": float(mse[:, 0].mean() - mse[:, -1].mean()),
                 "n_runs": len(r)}
     return {"tiers": list(tiers), "n_added": n_added, "n_latent_samples": n_latent,
-            "latent_dim": args.latent_dim, "lambda": args.lambda_, "seeds": args.seeds,
+            "latent_dim": args.latent_dim, "refit_every": args.refit_every,
+            "lambda": args.lambda_, "seeds": args.seeds,
             "gplvm_recon_rmse": mean_ci95(recon), "summary": summary,
             "runs": {C: runs[C] for C in tiers}, "example": example}
 
@@ -188,7 +195,8 @@ def plot(res: dict, out: Path, stem: str) -> list[Path]:
 
 
 def main(argv: Sequence[str] | None = None) -> dict:
-    args = parse_args(__doc__.splitlines()[0], default_seeds=5, argv=argv, extra={
+    args = parse_args(__doc__.splitlines()[0], default_seeds=3, argv=argv, extra={
+        "--refit-every": {"type": int, "default": 5, "help": "hyperparameter refit period"},
         "--latent-dim": {"type": int, "default": 2, "help": "GPLVM latent dimension"},
         "--lambda": {"type": float, "default": DEFAULT_LAMBDA, "dest": "lambda_",
                      "help": "Eq. (8) interval width"}})
