@@ -16,7 +16,7 @@ from ordirl_batch.sim.fold_task import FoldTask
 from ordirl_batch.sim.rollout import SIM_METADATA, read_truth, rollout
 from ordirl_batch.sim.teacher import Teacher
 from ordirl_batch.tasks.tiers import tiers_from_reward
-from tests.fixtures.sim import box_path, laid_x_for_fold
+from tests.fixtures.sim import box_path, laid_at_for_fold
 
 TASK = FoldTask()
 
@@ -24,7 +24,7 @@ TASK = FoldTask()
 # --- the arm -------------------------------------------------------------------------------------
 def test_forward_kinematics_inverts_ik_and_gives_unit_quaternions():
     assert ARM_URDF.is_file()
-    poses = box_path(TASK, laid_x=0.42, lift=0.2, n=10)
+    poses = box_path(TASK, laid_at=-0.08, lift=0.2, n=10)
     with Arm() as arm:
         q = arm.ik(poses)
     fk = forward_kinematics(q)
@@ -65,56 +65,56 @@ def test_arm_rejects_bad_commands():
 
 # --- the fold model and its reward ---------------------------------------------------------------
 def test_fold_lands_by_length_conservation_when_lifted_high_enough():
-    laid = 0.43
-    out = TASK.outcome(box_path(TASK, laid_x=laid, lift=TASK.lift_required)[:, :3])
+    laid = -0.07
+    out = TASK.outcome(box_path(TASK, laid_at=laid, lift=TASK.lift_required)[:, :3])
     assert out.slip == 0.0 and out.grasped
-    assert out.fold_x == pytest.approx((TASK.length + TASK.towel_near + laid) / 2)
-    err = abs(out.fold_x - TASK.band_centre)
+    assert out.fold_at == pytest.approx((TASK.length + TASK.towel_near + laid) / 2)
+    err = abs(out.fold_at - TASK.band_centre)
     assert out.true_reward == pytest.approx(TASK.r_max - err / (2 * TASK.band_half_width))
 
 
 def test_dragging_the_edge_shifts_and_wrinkles_the_fold():
     n = 100
-    x = np.linspace(TASK.towel_far, 0.45, n)
-    flat = np.column_stack([x, np.zeros(n), np.zeros(n)])
+    y = np.linspace(TASK.towel_far, -0.05, n)
+    flat = np.column_stack([np.full(n, TASK.towel_x), y, np.zeros(n)])
     out = TASK.outcome(flat)
     # Flat on the table every step drags fully: slip = drag_gain * |total dx| (closed form).
-    assert out.slip == pytest.approx(TASK.drag_gain * (TASK.towel_far - 0.45))
-    assert out.fold_x == pytest.approx((TASK.length + TASK.towel_near - out.slip + 0.45) / 2)
-    lifted = TASK.outcome(box_path(TASK, laid_x=0.45, lift=0.2)[:, :3])
+    assert out.slip == pytest.approx(TASK.drag_gain * (TASK.towel_far + 0.05))
+    assert out.fold_at == pytest.approx((TASK.length + TASK.towel_near - out.slip - 0.05) / 2)
+    lifted = TASK.outcome(box_path(TASK, laid_at=-0.05, lift=0.2)[:, :3])
     assert out.true_reward < lifted.true_reward  # same end point, different path
     # The reward depends on the middle of the path: half the required height drags a quarter.
-    half = TASK.outcome(box_path(TASK, laid_x=0.45, lift=TASK.lift_required / 2)[:, :3])
+    half = TASK.outcome(box_path(TASK, laid_at=-0.05, lift=TASK.lift_required / 2)[:, :3])
     assert half.slip == pytest.approx(0.25 * out.slip, rel=1e-9)
 
 
 def test_laying_the_edge_beyond_the_near_edge_pulls_the_towel_into_tier_0():
     laid = TASK.towel_near - 0.1
-    out = TASK.outcome(box_path(TASK, laid_x=laid, lift=0.2)[:, :3])
-    assert out.fold_x == pytest.approx(laid + TASK.length / 2)
+    out = TASK.outcome(box_path(TASK, laid_at=laid, lift=0.2)[:, :3])
+    assert out.fold_at == pytest.approx(laid + TASK.length / 2)
     assert Teacher().label(out.true_reward, "over") == 0
 
 
 def test_a_path_that_misses_the_edge_folds_nothing():
-    path = box_path(TASK, laid_x=0.40, lift=0.2)[:, :3]
-    path[:, 0] -= 0.2  # starts 20 cm inside the towel
+    path = box_path(TASK, laid_at=-0.10, lift=0.2)[:, :3]
+    path[:, 1] -= 0.2  # starts 20 cm inside the towel
     out = TASK.outcome(path)
-    assert not out.grasped and out.fold_x == TASK.towel_far
+    assert not out.grasped and out.fold_at == TASK.towel_far
     assert Teacher().label(out.true_reward, "x") == 0
 
 
 def test_releasing_the_edge_high_lays_the_hanging_part_beyond_the_gripper():
-    path = box_path(TASK, laid_x=0.55, lift=0.2)[:-50, :3]  # let go 2/3 of the way down
+    path = box_path(TASK, laid_at=0.05, lift=0.2)[:-50, :3]  # let go 2/3 of the way down
     out = TASK.outcome(path)
-    assert out.laid_x == pytest.approx(0.55 - path[-1, 2])
+    assert out.laid_at == pytest.approx(0.05 - path[-1, 2])
 
 
 @pytest.mark.parametrize(("offset_w", "tier"), [(0.0, 2), (0.9, 2), (1.1, 1), (2.9, 1), (3.1, 0),
                                                 (-0.5, 2), (-1.9, 1)])
 def test_teacher_tiers_match_the_marked_bands(offset_w, tier):
     fold = TASK.band_centre + offset_w * TASK.band_half_width
-    out = TASK.outcome(box_path(TASK, laid_x=laid_x_for_fold(TASK, fold), lift=0.2)[:, :3])
-    assert out.fold_x == pytest.approx(fold)
+    out = TASK.outcome(box_path(TASK, laid_at=laid_at_for_fold(TASK, fold), lift=0.2)[:, :3])
+    assert out.fold_at == pytest.approx(fold)
     assert Teacher().label(out.true_reward, "ep") == tier
 
 

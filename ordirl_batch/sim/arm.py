@@ -54,8 +54,10 @@ MOTOR_FORCE = 300.0  # N m, the URDF's effort limit
 POSITION_GAIN = 0.3
 VELOCITY_GAIN = 1.0
 
-# A configuration with the flange above the towel, pointing down (the rest pose of the IK).
-HOME_Q = np.array([0.0, 0.55, 0.0, -1.45, 0.0, 1.15, 0.0])
+# A planar configuration (joints 1, 3, 5, 7 at zero) with the flange 0.15 m above the towel's
+# centre (0.6, 0, 0.15), pointing down: the rest pose of the IK, so that every solution keeps
+# this elbow-up posture (no mirrored branches of joints 1/3/5/7 between demonstrations).
+HOME_Q = np.array([0.0, 1.1, 0.0, -1.45, 0.0, 0.6, 0.0])
 
 
 class Arm:
@@ -113,15 +115,19 @@ class Arm:
             out[i] = self._ee()
         return out
 
-    def ik(self, poses: np.ndarray, q0: np.ndarray = HOME_Q) -> np.ndarray:
+    def ik(self, poses: np.ndarray, q0: np.ndarray | None = None) -> np.ndarray:
         """Joint positions ``(T, 7)`` reaching poses ``(T, 7)``, each step seeded by the last.
 
-        The null space is pulled towards ``HOME_Q`` so that the elbow stays on one side.
+        The first step starts from ``q0`` (default: ``HOME_Q`` turned by joint 1 towards the
+        first pose); the null space is pulled towards ``HOME_Q`` so the posture stays the same.
         """
         poses = np.asarray(poses, dtype=np.float64)
         if poses.ndim != 2 or poses.shape[1] != 7 or not np.all(np.isfinite(poses)):
             raise InputDataError(f"poses must be finite (T, 7), got shape {poses.shape}")
         q = np.empty((poses.shape[0], 7))
+        if q0 is None:
+            q0 = HOME_Q.copy()
+            q0[0] = np.arctan2(poses[0, 1], poses[0, 0])
         prev = np.asarray(q0, dtype=np.float64)
         ranges = (self.upper - self.lower).tolist()
         for i, pose in enumerate(poses):
@@ -177,8 +183,12 @@ class Arm:
 
 
 def down_quaternion(yaw: float = 0.0) -> np.ndarray:
-    """The gripper pointing down, turned by ``yaw`` about the vertical: shape (4,), x,y,z,w."""
-    return np.array(p.getQuaternionFromEuler([np.pi, 0.0, float(yaw)]))
+    """The gripper pointing down, turned by ``yaw`` about the vertical: shape (4,), x,y,z,w.
+
+    ``yaw = 0`` is the flange orientation of ``HOME_Q`` (a half turn about y), so that joint 7
+    stays near the middle of its range.
+    """
+    return np.array(p.getQuaternionFromEuler([np.pi, 0.0, np.pi + float(yaw)]))
 
 
 def _check_q(q: np.ndarray) -> np.ndarray:

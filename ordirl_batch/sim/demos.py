@@ -53,7 +53,7 @@ class DemoConfig:
                                  f"{self.task.n_tiers}")
 
     @property
-    def ideal_laid_x(self) -> float:
+    def ideal_laid_at(self) -> float:
         """Where a lifted edge must be laid for the fold to land on the band's centre line."""
         return 2 * self.task.band_centre - self.task.length - self.task.towel_near
 
@@ -65,16 +65,17 @@ def demo_path(rng: np.random.Generator, cfg: DemoConfig, kind: str | None) -> tu
     duration = rng.uniform(*cfg.duration_s)
     hold0, hold1 = rng.uniform(0.15, 0.4, size=2)
     lift = rng.uniform(*cfg.lift)
-    laid_x = cfg.ideal_laid_x + cfg.laid_offset_sd * rng.standard_normal()
+    laid_at = cfg.ideal_laid_at + cfg.laid_offset_sd * rng.standard_normal()
     if kind == "drag":
         lift = rng.uniform(0.005, 0.025)
     elif kind == "short":
-        laid_x = cfg.ideal_laid_x + rng.uniform(0.2, 0.26)
+        laid_at = cfg.ideal_laid_at + rng.uniform(0.2, 0.26)
     elif kind == "over":
-        laid_x = task.towel_near - rng.uniform(0.08, 0.12)
-    start = np.array([task.towel_far, 0.0, TABLE_TOP_Z + 0.005]) + rng.normal(0, 0.004, 3)
+        laid_at = task.towel_near - rng.uniform(0.08, 0.12)
+    # World x is across the towel, world y along it (see fold_task).
+    start = np.array([task.towel_x, task.towel_far, TABLE_TOP_Z + 0.005]) + rng.normal(0, 0.004, 3)
     start[2] = max(start[2], TABLE_TOP_Z + 0.002)
-    end = np.array([laid_x, cfg.lateral_sd * rng.standard_normal(),
+    end = np.array([task.towel_x + cfg.lateral_sd * rng.standard_normal(), laid_at,
                     TABLE_TOP_Z + rng.uniform(0.002, 0.02)])
     warp = rng.uniform(-0.35, 0.35)  # monotone time warp of the phase (|warp| < 1)
     peak = rng.uniform(0.35, 0.65)  # phase of the arch's peak

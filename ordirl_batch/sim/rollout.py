@@ -4,10 +4,10 @@ Every simulated episode (a demonstration or an executed proposal) goes through :
 and :func:`write_rollout`, so demos and executions are recorded and graded the same way.
 
 The hidden truth is kept twice, for evaluation only (``ordirl ingest`` never reads it):
-an ``ordirl.sim`` MCAP metadata record in each file (``true_reward``, ``fold_x``, ``laid_x``,
-``laid_y``, ``slip``, ``peak_lift``, ``grasped``, ``landing_error``, ``perceived_reward``, ``tier``,
-``task`` as JSON, ``teacher`` as JSON) and a ``truth.csv`` beside ``labels.csv`` with the columns
-of :data:`TRUTH_COLUMNS`.
+an ``ordirl.sim`` MCAP metadata record in each file (``true_reward``, ``fold_at``, ``laid_at``,
+``laid_across``, ``slip``, ``peak_lift``, ``grasped``, ``landing_error``, ``perceived_reward``,
+``tier``, ``task`` as JSON, ``teacher`` as JSON) and a ``truth.csv`` beside ``labels.csv`` with
+the columns of :data:`TRUTH_COLUMNS`.
 """
 
 from __future__ import annotations
@@ -31,8 +31,8 @@ SIM_METADATA = "ordirl.sim"
 LABELS_FILE = "labels.csv"
 TRUTH_FILE = "truth.csv"
 LABEL_COLUMNS = ("episode_id", "tier", "rater", "note")
-TRUTH_COLUMNS = ("episode_id", "true_reward", "tier", "perceived_reward", "fold_x", "laid_x",
-                 "laid_y", "slip", "peak_lift", "grasped")
+TRUTH_COLUMNS = ("episode_id", "true_reward", "tier", "perceived_reward", "fold_at", "laid_at",
+                 "laid_across", "slip", "peak_lift", "grasped")
 # Recordings start at a fixed wall-clock epoch (2026-01-01T00:00:00Z), one minute per episode.
 EPOCH_NS = 1_767_225_600 * 1_000_000_000
 
@@ -87,8 +87,8 @@ def write_tables(out_dir: Path, rollouts: Sequence[Rollout], note: str) -> Path:
                "note": note} for r in rollouts]
     truth = [{"episode_id": r.episode_id, "true_reward": f"{r.outcome.true_reward:.6f}",
               "tier": r.tier, "perceived_reward": f"{r.perceived_reward:.6f}",
-              "fold_x": f"{r.outcome.fold_x:.6f}", "laid_x": f"{r.outcome.laid_x:.6f}",
-              "laid_y": f"{r.outcome.laid_y:.6f}", "slip": f"{r.outcome.slip:.6f}",
+              "fold_at": f"{r.outcome.fold_at:.6f}", "laid_at": f"{r.outcome.laid_at:.6f}",
+              "laid_across": f"{r.outcome.laid_across:.6f}", "slip": f"{r.outcome.slip:.6f}",
               "peak_lift": f"{r.outcome.peak_lift:.6f}", "grasped": int(r.outcome.grasped)}
              for r in rollouts]
     atomic.write_text(out_dir / TRUTH_FILE, _csv(TRUTH_COLUMNS, truth))
