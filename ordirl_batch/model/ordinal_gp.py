@@ -94,7 +94,7 @@ class OrdinalGP:
         if span is None:
             span = X.max(0) - X.min(0)
             span = np.where(span > 0, span, 1.0)
-        s0 = max(0.25, (0.5 * (self.n_classes - 1)) ** 2)  # prior sd: half the tier range
+        s0 = ((self.n_classes - 1) / 4.0) ** 2  # prior median sd: a quarter of the tier range
         return FT.Problem(torch.as_tensor(X, dtype=F64), torch.as_tensor(y, dtype=torch.int64),
                           self.likelihood, float(mean), span, s0, self.fixed is None)
 

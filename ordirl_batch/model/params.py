@@ -17,7 +17,7 @@ from torch import Tensor
 LS_BOUNDS = (1e-2, 10.0)  # times the span
 OS_BOUNDS = (1e-2, 25.0)  # times s0
 LS_PRIOR = (0.25, 1.5)  # log-normal: median 1/4 of the span, sd 1.5 in log space
-OS_PRIOR_SD = 1.0  # log-normal around s0
+OS_PRIOR_SD = 0.5  # log-normal around s0 (benchmarks/fit.py: a wider prior overshoots more)
 
 
 def hyper_bounds(span: np.ndarray, s0: float) -> list[tuple[float, float]]:
