@@ -33,7 +33,9 @@ def recorded(full_campaign, tmp_path_factory):
 def test_latent_points_grow_per_iteration_with_tiers_and_ids(recorded):
     report, rrd, model, m, df, _ = recorded
     e = rrd["/latent/episodes"]
-    assert e.timelines == {"iteration"}
+    # Scrubbed on `iteration`; stamped phase 0 so the latest state shows on `phase` too.
+    assert e.timelines == {"iteration", "phase"}
+    assert {t["phase"] for t, _ in e.columns["Points3D:positions"]} == {0}
     its = [t["iteration"] for t, _ in e.columns["Points3D:positions"]]
     assert its == [0, 1, 2]
     counts = [len(v) for v in e.values("Points3D:positions")]
@@ -146,13 +148,21 @@ def test_fit_diagnostics_per_iteration(recorded):
         got = rrd[f"/fit/lengthscale/z{i}"].values("Scalars:scalars")
         assert got[-1][0] == pytest.approx(v)
     elbo = rrd["/fit/elbo"].values("Scalars:scalars")
-    assert np.isfinite(elbo[-1][0])
+    assert [tm["iteration"] for tm, _ in rrd["/fit/elbo"].columns["Scalars:scalars"]] == \
+        [model.metadata["iteration"]] == [1]
+    assert elbo[-1][0] == pytest.approx(model.metadata["elbo"])
+    acc = rrd["/fit/kfold_accuracy"].values("Scalars:scalars")[-1][0]
+    assert acc == pytest.approx(model.metadata["kfold"]["accuracy"])
+    text = rrd["/fit/summary"].values("TextDocument:text")[0][0]
+    assert f"{model.metadata['elbo']:.4g}" in text and f"| 1 | {t[it == 1].mean():.3f} |" in text
 
 
 def test_blueprint_lays_out_every_part(recorded):
     report, rrd, *_ = recorded
     names = set(rrd.view_names)
-    assert {"end-effector paths", "latent space", "proposals", "ELBO", "lengthscales"} <= names
+    assert {"end-effector paths", "latent space", "proposals", "ELBO", "lengthscales",
+            "fit summary"} <= names
+    assert rrd.time_panel_timeline == "phase"
     for s in report.reward_slices:
         assert {f"reward mean {s}", f"reward std {s}", f"expected tier {s}", f"UCB {s}",
                 f"kappa {s}"} <= names

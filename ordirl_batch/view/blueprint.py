@@ -76,6 +76,7 @@ def _reward(layout: Layout) -> rrb.Container:
                                      "/fit/train_accuracy"]),
         rrb.TimeSeriesView(origin="/fit/elbo", name="ELBO"),
         rrb.TimeSeriesView(origin="/fit/lengthscale", name="lengthscales"),
+        rrb.TextDocumentView(origin="/fit/summary", name="fit summary"),
         name="fit diagnostics")
     if not layout.reward_slices:
         return rrb.Vertical(fit, name="reward")
@@ -94,7 +95,9 @@ def build_blueprint(layout: Layout) -> rrb.Blueprint:
     return rrb.Blueprint(
         rrb.Horizontal(_trajectories(layout), _latent(layout), _reward(layout),
                        column_shares=[1, 1, 1]),
-        rrb.TimePanel(state="expanded"),
+        # The trajectories play on `phase`; latent points and proposals show their latest state
+        # there too. Switch to `iteration` to scrub the campaign and plot the fit diagnostics.
+        rrb.TimePanel(state="expanded", timeline="phase"),
         collapse_panels=False,
     )
 
@@ -111,4 +114,4 @@ def view_names(layout: Layout) -> Sequence[str]:
         names += [f"{_TITLES[q]} {s}" for s in layout.reward_slices]
     if layout.reward_slices:
         names.append("summary")
-    return names + ["tier and accuracy", "ELBO", "lengthscales"]
+    return names + ["tier and accuracy", "ELBO", "lengthscales", "fit summary"]

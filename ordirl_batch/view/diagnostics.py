@@ -5,6 +5,8 @@ demonstrations, ``k``: batch ``k``), the paper's Table II measure of a batch. Th
 figures (ELBO, k-fold accuracy, ARD lengthscales, output scale) are logged at the iteration of
 each fit the saved model's metadata records.
 
+A static ``/fit/summary`` table repeats the figures, readable on any timeline.
+
 Entities (``Scalars`` on ``iteration``, ``SeriesLines`` / ``SeriesPoints`` style static):
     ``/fit/mean_tier``, ``/fit/elbo``, ``/fit/kfold_accuracy``, ``/fit/kfold_log_likelihood``,
     ``/fit/train_accuracy``, ``/fit/outputscale``, ``/fit/lengthscale/z<i>``.
@@ -58,6 +60,26 @@ def _scalar(rec: rr.RecordingStream, path: str, name: str, points: Sequence[tupl
                      columns=rr.Scalars.columns(scalars=vals))
 
 
+def _fmt(v: float | None) -> str:
+    return "-" if v is None else f"{v:.4g}"
+
+
+def summary(mean_tier: dict[int, float], fits: Sequence[FitPoint]) -> str:
+    """Markdown tables of the mean tier per iteration and of each recorded fit."""
+    lines = ["# Fit diagnostics", "", "| iteration | mean tier |", "|---|---|"]
+    lines += [f"| {k} | {v:.3f} |" for k, v in sorted(mean_tier.items())]
+    lines += ["", "| fit at iteration | ELBO | k-fold accuracy | k-fold log-lik. | train accuracy "
+              "| output scale | lengthscales |", "|---|---|---|---|---|---|---|"]
+    for f in fits:
+        ls = ", ".join(f"{v:.3g}" for v in f.lengthscales) or "-"
+        lines.append(f"| {f.iteration} | {_fmt(f.elbo)} | {_fmt(f.kfold_accuracy)} "
+                     f"| {_fmt(f.kfold_log_likelihood)} | {_fmt(f.train_accuracy)} "
+                     f"| {_fmt(f.outputscale)} | {ls} |")
+    if not fits:
+        lines.append("| (no saved model) | | | | | | |")
+    return "\n".join(lines)
+
+
 def log_diagnostics(rec: rr.RecordingStream, tier: np.ndarray, iteration: np.ndarray,
                     fits: Sequence[FitPoint]) -> None:
     """Log the ``/fit`` subtree.
@@ -83,6 +105,8 @@ def log_diagnostics(rec: rr.RecordingStream, tier: np.ndarray, iteration: np.nda
     _scalar(rec, f"{ROOT}/outputscale", "output scale",
             [(f.iteration, f.outputscale) for f in fits if f.outputscale is not None],
             (140, 86, 75))
+    rec.log(f"{ROOT}/summary", rr.TextDocument(summary(mt, fits),
+                                               media_type=rr.MediaType.MARKDOWN), static=True)
     q = max((len(f.lengthscales) for f in fits), default=0)
     palette = [(31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189)]
     for i in range(q):

@@ -2,8 +2,9 @@
 
 At iteration ``k`` of the ``iteration`` timeline the points are the episodes of iterations
 ``0..k`` (demonstrations are iteration 0), at their positions in the saved model's latent space,
-so scrubbing the timeline replays how the campaign grew. Class id = tier index (``C`` for
-unlabelled), colour = tier, label = episode id, larger points for proposals.
+so scrubbing the timeline replays how the campaign grew. Every row is also stamped ``phase = 0``,
+so that on the ``phase`` timeline (the trajectories') the latest state shows. Class id = tier
+index (``C`` for unlabelled), colour = tier, label = episode id, larger points for proposals.
 
 Entities:
     ``/latent`` (static): the tier ``AnnotationContext``.
@@ -58,6 +59,7 @@ def log_latent(rec: rr.RecordingStream, Z: np.ndarray, ids: Sequence[str], tier:
     archetype = rr.Points3D if P.shape[1] == 3 else rr.Points2D
     for k in range(last + 1):
         rec.set_time("iteration", sequence=k)
+        rec.set_time("phase", sequence=0)
         m = iteration <= k
         rec.log(f"{ROOT}/episodes", archetype(P[m], colors=colors[m], class_ids=classes[m],
                                               labels=list(labels[m]), radii=radii[m]))

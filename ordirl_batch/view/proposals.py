@@ -6,6 +6,7 @@ them, in the latent space of the model that proposed them), their ``mu``, ``sigm
 batch's first pick is drawn only when the batch was proposed by the saved model (same model hash)
 *and* the surface evaluated at the first pick reproduces the manifest's ``ucb`` of that pick; any
 other batch gets a note saying why its surface is absent, so nothing disagrees with the saved model.
+Rows are also stamped ``phase = 0``: on the ``phase`` timeline the last batch shows.
 
 Entities:
     ``/proposals/points``: ``Points3D`` / ``Points2D`` on ``iteration``.
@@ -103,6 +104,7 @@ def log_proposals(rec: rr.RecordingStream, batches: Sequence[ProposalBatch], tie
     rec.log(ROOT, style.tier_annotation(tiers), static=True)
     for b in batches:
         rec.set_time("iteration", sequence=b.iteration)
+        rec.set_time("phase", sequence=0)
         tier = np.asarray([tier_of.get(i, -1) for i in b.ids], dtype=np.int64)
         P = plot_coordinates(b.z, dims, b.mu)
         archetype = rr.Points3D if P.shape[1] == 3 else rr.Points2D
