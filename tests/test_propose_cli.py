@@ -1,0 +1,133 @@
+"""The whole batch loop through the CLI on ``sample_logs``: ingest -> fit -> propose -> (the
+simulated robot runs the proposals and its teacher labels them) -> ingest -> fit -> propose."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+
+import pytest
+from typer.testing import CliRunner
+
+from cli.main import app
+from ordirl_batch.campaign import Campaign
+from ordirl_batch.constants import PROPOSAL_METADATA
+from ordirl_batch.io.mcap_reader import read_episode
+from ordirl_batch.propose.record import parse_proposal_record
+from ordirl_batch.schemas import validate
+
+
+def run(*args: str, code: int = 0):
+    res = CliRunner().invoke(app, [str(a) for a in args])
+    assert res.exit_code == code, f"{args}: exit {res.exit_code}\n{res.output}"
+    return res
+
+
+def digest(folder):
+    """sha256 of every file under ``folder``, by relative path."""
+    return {str(p.relative_to(folder)): hashlib.sha256(p.read_bytes()).hexdigest()
+            for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+@pytest.fixture(scope="module")
+def loop(tmp_path_factory, sample_logs_dir):
+    """Run the loop once; return what each step left behind."""
+    import torch
+
+    torch.set_num_threads(1)
+    work = tmp_path_factory.mktemp("loop")
+    root = work / "camp"
+    camp = Campaign(root)
+    run("ingest", sample_logs_dir, "--labels", sample_logs_dir / "labels.csv",
+        "--campaign", root)
+    run("fit", "--campaign", root, "--seed", "0")
+    first = run("propose", "--campaign", root, "--n", "3", "--seed", "1")
+    it1 = camp.iteration_dir(1)
+    state = {"camp": camp, "first": first, "it1_digest": digest(it1),
+             "manifest_after_first": camp.read_manifest()}
+    run("sim", "execute", it1, "--out", work / "exec1")
+    run("ingest", work / "exec1", "--labels", work / "exec1" / "labels.csv", "--campaign", root)
+    before = (camp.manifest_path.read_bytes(), camp.dataset_path.read_bytes())
+    state["stale"] = run("propose", "--campaign", root, code=2)
+    state["stale_untouched"] = before == (camp.manifest_path.read_bytes(),
+                                          camp.dataset_path.read_bytes())
+    state["stale_no_folder"] = not camp.iteration_dir(2).exists()
+    run("fit", "--campaign", root, "--seed", "0")
+    state["second"] = run("propose", "--campaign", root, "--mode", "explore", "--n", "3",
+                          "--seed", "1")
+    state["status"] = json.loads(run("status", "--campaign", root, "--json").stdout)
+    return state
+
+
+def test_first_batch_files_records_and_iteration(loop):
+    camp = loop["camp"]
+    it1 = camp.iteration_dir(1)
+    assert sorted(loop["it1_digest"]) == ["it001_p00.mcap", "it001_p01.mcap", "it001_p02.mcap",
+                                          "labels_template.csv", "manifest.json"]
+    assert loop["manifest_after_first"].iteration == 1
+    manifest = json.loads((it1 / "manifest.json").read_text())
+    validate(manifest, "proposals")
+    assert manifest["iteration"] == 1 and manifest["mode"] == "exploit"
+    assert manifest["kappa"] == 2.0 and manifest["timing"]["rate_hz"] == pytest.approx(100.0)
+    for entry in manifest["proposals"]:
+        ep = read_episode(it1 / entry["file"])
+        assert ep.topic == "/joint_states"
+        rec = parse_proposal_record(ep.metadata[PROPOSAL_METADATA])
+        assert rec.iteration == 1 and rec.episode_id == entry["episode_id"]
+        assert list(rec.z) == entry["z"] and rec.kappa == 2.0
+        assert rec.model_hash == manifest["model_hash"]
+        assert rec.ucb == pytest.approx(rec.mu + rec.kappa * rec.sigma)
+
+
+def test_ingest_of_the_executed_proposals_sets_their_iteration(loop):
+    df = loop["camp"].read_dataset()
+    rows = df.filter(df["episode_id"].str.starts_with("it001_"))
+    assert rows.height == 3 and set(rows["iteration"].to_list()) == {1}
+    assert rows["tier"].null_count() == 0
+    assert set(df.filter(~df["episode_id"].str.starts_with("it"))["iteration"]) == {0}
+
+
+def test_a_stale_model_is_refused_and_nothing_is_written(loop):
+    assert "ordirl fit" in loop["stale"].stderr
+    assert loop["stale"].stderr.count("\n") == 1
+    assert loop["stale_untouched"] and loop["stale_no_folder"]
+
+
+def test_second_batch_is_iteration_two_and_the_first_is_untouched(loop):
+    camp = loop["camp"]
+    assert camp.read_manifest().iteration == 2
+    it2 = camp.iteration_dir(2)
+    names = sorted(p.name for p in it2.glob("*.mcap"))
+    assert names == ["it002_p00.mcap", "it002_p01.mcap", "it002_p02.mcap"]
+    manifest = json.loads((it2 / "manifest.json").read_text())
+    assert manifest["mode"] == "explore" and manifest["kappa"] is None
+    assert manifest["lambda"] == pytest.approx(0.2)
+    rec = parse_proposal_record(read_episode(it2 / names[0]).metadata[PROPOSAL_METADATA])
+    assert rec.iteration == 2 and rec.mode == "explore"
+    assert digest(camp.iteration_dir(1)) == loop["it1_digest"]
+
+
+def test_status_after_the_loop(loop):
+    status = loop["status"]
+    iters = {i["iteration"]: i for i in status["iterations"]}
+    assert sorted(iters) == [0, 1] and iters[1]["n_episodes"] == 3
+    assert iters[1]["n_labelled"] == 3 and iters[1]["mean_tier"] is not None
+    batches = {b["iteration"]: b for b in status["batches"]}
+    assert batches[1]["n_ingested"] == 3 and batches[2]["n_ingested"] == 0
+    assert status["manifest_iteration"] == 2
+
+
+def test_bad_options_are_one_line_errors(loop, tmp_path):
+    root = loop["camp"].root
+    before = digest(root / "proposals")
+    res = run("propose", "--campaign", root, "--mode", "explore", "--kappa", "3", code=2)
+    assert "--kappa" in res.stderr and res.stderr.count("\n") == 1
+    res = run("propose", "--campaign", root, "--mode", "greedy", code=2)
+    assert "greedy" in res.stderr
+    res = run("propose", "--campaign", root, "--lambda", "0.3", code=2)
+    assert "--lambda" in res.stderr
+    res = run("propose", "--campaign", root, "--urdf", tmp_path / "none.urdf", code=2)
+    assert "none.urdf" in res.stderr
+    res = run("propose", "--campaign", tmp_path / "missing", code=2)
+    assert "manifest" in res.stderr
+    assert digest(root / "proposals") == before
