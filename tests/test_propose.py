@@ -135,3 +135,37 @@ def test_bad_batch_manifest_writes_nothing(campaign):
         write_iteration(camp, manifest, 1, Timing(100.0, 0.1).t_ns(),
                         np.zeros((1, 11, 2)), recs, bad)
     assert not (camp.root / "proposals" / "iter_001").exists()
+
+
+def test_pose_campaign_proposals_are_poses_on_the_campaign_topic(tmp_path):
+    from ordirl_batch.constants import FOXGLOVE_POSE_SCHEMA, POSE_CHANNELS
+
+    camp = Campaign(tmp_path / "pose")
+    manifest = Manifest(tiers=("bad", "good"), channels=POSE_CHANNELS, topic="/ee_pose",
+                        schema_name=FOXGLOVE_POSE_SCHEMA, n_basis=4, n_phase=50)
+    camp.write_manifest(manifest)
+    timing = Timing(rate_hz=50.0, duration_s=0.4)
+    Y = np.zeros((1, timing.n_steps, 7))
+    Y[0, :, 0] = np.linspace(0, 0.3, timing.n_steps)
+    Y[0, :, 6] = 2.0  # a decoded quaternion need not be unit: it is normalised on the way out
+    recs = [record(0)]
+    bm = batch_manifest(1, recs) | {"topic": "/ee_pose", "schema_name": FOXGLOVE_POSE_SCHEMA,
+                                    "channels": list(POSE_CHANNELS)}
+    folder = write_iteration(camp, manifest, 1, timing.t_ns(), Y, recs, bm)
+    ep = read_episode(folder / "it001_p00.mcap", "/ee_pose")
+    assert ep.schema_name == FOXGLOVE_POSE_SCHEMA and ep.channels == POSE_CHANNELS
+    np.testing.assert_allclose(ep.positions[:, 0], Y[0, :, 0], atol=1e-12)
+    np.testing.assert_allclose(ep.positions[:, 3:], [[0, 0, 0, 1]] * timing.n_steps, atol=1e-12)
+    assert parse_proposal_record(ep.metadata[PROPOSAL_METADATA]) == recs[0]
+
+
+def test_unsupported_schema_is_refused_before_writing(tmp_path):
+    camp = Campaign(tmp_path / "fj")
+    manifest = Manifest(tiers=("bad", "good"), channels=JOINTS, topic="/joints",
+                        schema_name="foxglove.JointStates", n_basis=4, n_phase=50)
+    camp.write_manifest(manifest)
+    recs = [record(0)]
+    with pytest.raises(CampaignError, match="schema_name"):
+        write_iteration(camp, manifest, 1, Timing(100.0, 0.1).t_ns(), np.zeros((1, 11, 2)),
+                        recs, batch_manifest(1, recs))
+    assert not camp.proposals_dir.exists()
