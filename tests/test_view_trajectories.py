@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
@@ -97,6 +98,9 @@ def test_default_path_and_same_campaign_same_recording_id(ingested_campaign, cop
     campaign = copy_campaign(ingested_campaign)
     path = write_recording(campaign)
     assert path == campaign / "ordirl.rrd" and path.is_file()
+    umask = os.umask(0)
+    os.umask(umask)
+    assert path.stat().st_mode & 0o777 == 0o666 & ~umask  # not the temp file's private 0600
     first = read_rrd(path).recording_id
     write_recording(campaign)
     assert read_rrd(path).recording_id == first
