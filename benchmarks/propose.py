@@ -130,11 +130,26 @@ def _make_campaign(root: Path, n: int, seed: int = 0) -> None:
         subprocess.run(cmd, check=True, env=env, capture_output=True)
 
 
+def _timed(cmd: list[str]) -> tuple[float, float, subprocess.CompletedProcess]:
+    """Wall and CPU (user + system of the child) seconds of one command."""
+    import resource
+
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t0 = time.perf_counter()
+    res = subprocess.run(cmd, capture_output=True, text=True)
+    wall = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    return wall, cpu, res
+
+
 def part_timing(sizes=(20, 100, 500)) -> dict:
     out = {}
     ordirl = str(ROOT / ".venv" / "bin" / "ordirl")
-    print("\n[timing] one `ordirl propose` (batch of 5, exploit and explore), whole command, "
-          "fresh process")
+    print("\n[timing] one `ordirl propose` (batch of 5), whole command in a fresh process; "
+          "wall and CPU (user + system) seconds; on a shared machine CPU is the steadier "
+          "figure (one torch thread); baseline: the same interpreter importing the stage")
+    load = os.getloadavg()[0]
     for n in sizes:
         with tempfile.TemporaryDirectory() as tmp:
             t0 = time.perf_counter()
@@ -142,21 +157,22 @@ def part_timing(sizes=(20, 100, 500)) -> dict:
             setup = time.perf_counter() - t0
             row = {}
             for mode in ("exploit", "explore"):
-                t0 = time.perf_counter()
-                res = subprocess.run([ordirl, "propose", "--campaign", str(Path(tmp) / "camp"),
-                                      "--mode", mode], capture_output=True, text=True)
-                row[mode] = time.perf_counter() - t0
+                wall, cpu, res = _timed([ordirl, "propose", "--campaign", str(Path(tmp) / "camp"),
+                                         "--mode", mode])
                 if res.returncode != 0:
                     raise SystemExit(f"propose failed: {res.stderr}")
-            t0 = time.perf_counter()
-            subprocess.run([sys.executable, "-c", "import ordirl_batch.propose.stage, torch"],
-                           check=True)
-            row["import_only"] = time.perf_counter() - t0
+                row[mode] = {"wall_s": wall, "cpu_s": cpu}
+            wall, cpu, _ = _timed([sys.executable, "-c",
+                                   "import cli.main, ordirl_batch.propose.stage, "
+                                   "ordirl_batch.model.stage"])
+            row["imports"] = {"wall_s": wall, "cpu_s": cpu}
             out[n] = row
-            print(f"  {n:4d} episodes: exploit {row['exploit']:.2f} s, explore "
-                  f"{row['explore']:.2f} s (python + imports alone {row['import_only']:.2f} s; "
-                  f"campaign set-up {setup:.0f} s)")
-    print("  target: < 5 s whole command at 100 episodes")
+            e, x, i = row["exploit"], row["explore"], row["imports"]
+            print(f"  {n:4d} episodes: exploit {e['wall_s']:.2f} s wall / {e['cpu_s']:.2f} s CPU, "
+                  f"explore {x['wall_s']:.2f} / {x['cpu_s']:.2f}; imports alone "
+                  f"{i['wall_s']:.2f} / {i['cpu_s']:.2f} (campaign set-up {setup:.0f} s)")
+    print(f"  target: < 5 s whole command at 100 episodes (load average at start {load:.1f} "
+          f"on {os.cpu_count()} cores)")
     return out
 
 
@@ -164,6 +180,7 @@ def main(argv=None) -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--part", choices=["all", "timing", "toy"], default="all")
     p.add_argument("--seeds", type=int, default=10)
+    p.add_argument("--sizes", default="20,100,500", help="episode counts of the timing part")
     p.add_argument("--json", type=Path, help="also write the figures to this JSON file")
     args = p.parse_args(argv)
     import torch
@@ -171,7 +188,7 @@ def main(argv=None) -> None:
     torch.set_num_threads(1)
     results = {}
     if args.part in ("all", "timing"):
-        results["timing"] = part_timing()
+        results["timing"] = part_timing(tuple(int(v) for v in args.sizes.split(",")))
     if args.part in ("all", "toy"):
         results["toy"] = part_toy(args.seeds)
     if args.json:
