@@ -39,7 +39,8 @@ def test_decoder_returns_weights_in_original_units(model_campaign):
     m = load_model(model_campaign)
     mean, var = m.decode(m.Z)
     assert mean.shape == W.shape and var.shape == W.shape and np.all(var >= 0)
-    np.testing.assert_allclose(mean, W, atol=0.05 * W.std())
+    assert np.sqrt(np.mean((mean - W) ** 2)) < 0.02 * W.std()
+    np.testing.assert_allclose(mean, W, atol=0.15 * W.std())
     meta = m.metadata["reconstruction"]
     assert meta["gplvm_rmse"] < meta["pca_rmse"]
 

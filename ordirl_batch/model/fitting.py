@@ -170,3 +170,43 @@ def solve_full(pb: Problem, ls: Tensor, s: Tensor, g0: Tensor | None = None,
     x, _ = optimise(pb, pack, x0, pb.X.numpy(), log_ls, log_os, max_iter, fixed=True)
     v1, v2, _, _, _ = pack.unpack_np(x, pb.X.numpy(), log_ls, log_os, fixed=True)
     return v1, v2
+
+
+# --- the full VGP with free hyperparameters: L-BFGS-B on the profiled ELBO ---
+
+PROFILE_STEPS = 15  # natural-gradient steps per outer evaluation (warm-started)
+
+
+def fit_full(pb: Problem, starts: list[tuple[np.ndarray, float]], max_iter: int) -> Fitted:
+    """Maximise ``max_q ELBO + log prior`` over the ``d + 1`` log hyperparameters, per start.
+
+    At the variational optimum the gradient in the hyperparameters is the partial derivative at
+    fixed ``(a, lam)`` (envelope theorem), so each L-BFGS-B evaluation costs a warm-started site
+    solve and one differentiable ELBO: about 15 evaluations instead of hundreds of joint steps.
+    The winner's variational optimum is then polished by :func:`solve_full`.
+    """
+    n, d = pb.X.shape
+    bounds = hyper_bounds(pb.span, pb.s0)
+    best: tuple[float, np.ndarray, dict[str, Tensor]] | None = None
+    for log_ls, log_os in starts:
+        sites = {"g": torch.zeros(n, dtype=F64), "Lam": torch.zeros(n, dtype=F64)}
+
+        def profiled(theta: Tensor, sites: dict[str, Tensor] = sites) -> Tensor:
+            ls, s = torch.exp(theta[:d]), torch.exp(theta[d])
+            with torch.no_grad():
+                K = kernel_with_jitter(pb.X, ls.detach(), s.detach())
+                sites["g"], sites["Lam"], _ = CVI.solve_sites(
+                    pb.likelihood, pb.y, pb.mean, K, sites["g"], sites["Lam"], PROFILE_STEPS,
+                    tol=1e-8)
+                alpha, lam = CVI.sites_to_oa(K, sites["g"], sites["Lam"])
+            value = elbo(pb, "oa", alpha, lam, pb.X, ls, s)
+            return -(value + hyper_log_prior(theta[:d], theta[d], pb.span, pb.s0))
+
+        x, f = lbfgsb(profiled, np.concatenate([log_ls, [log_os]]), bounds, max_iter)
+        if best is None or f < best[0]:
+            best = (f, x, dict(sites))
+    assert best is not None
+    f, x, sites = best
+    ls_t, s_t = torch.exp(torch.as_tensor(x[:d])), torch.exp(torch.as_tensor(x[d]))
+    v1, v2 = solve_full(pb, ls_t, s_t, sites["g"], sites["Lam"], max_iter)
+    return Fitted(v1, v2, pb.X.numpy(), x[:d].copy(), float(x[d]), f)

@@ -120,10 +120,14 @@ class OrdinalGP:
                                        max_iter=self.max_iter)
             self._set_state(pb, "oa", alpha, lam, X, ls, s)
             return self
-        M = min(self.n_inducing, n) if sparse else n
-        Zu0 = X[np.sort(rng.choice(n, M, replace=False))] if sparse else X
-        pack = Packing(M, d, learn_hyper=self.fixed is None, learn_inducing=sparse,
-                       kind="whitened" if sparse else "oa")
+        if not sparse:
+            best = FT.fit_full(pb, starts, self.max_iter)
+            self._set_state(pb, "oa", best.v1, best.v2, X, np.exp(best.log_ls),
+                            math.exp(best.log_os))
+            return self
+        M = min(self.n_inducing, n)
+        Zu0 = X[np.sort(rng.choice(n, M, replace=False))]
+        pack = Packing(M, d, learn_hyper=self.fixed is None, learn_inducing=True)
         best = FT.fit_from_starts(pb, pack, Zu0, starts, self.max_iter)
         ls_s = (np.exp(best.log_ls), math.exp(best.log_os))
         if self.fixed is not None:
