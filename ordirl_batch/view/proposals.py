@@ -1,11 +1,12 @@
 """``/proposals``: each batch's latent points and scores, and the acquisition surface.
 
-At step ``k`` of the ``iteration`` timeline: batch ``k``'s latent points (as its manifest gives
-them, in the latent space of the model that proposed them), their ``mu``, ``sigma``, ``kappa`` and
-``UCB`` (Eq. 4) and a table. The acquisition surface ``UCB(z) = mu(z) + kappa(z) sigma(z)`` of the
-batch's first pick is drawn only when the batch was proposed by the saved model (same model hash)
-*and* the surface evaluated at the first pick reproduces the manifest's ``ucb`` of that pick; any
-other batch gets a note saying why its surface is absent, so nothing disagrees with the saved model.
+At step ``k`` of the ``iteration`` timeline: batch ``k``'s latent points drawn in the saved model's
+latent space (see :func:`saved_space_points`), their ``mu``, ``sigma``, ``kappa`` and ``UCB``
+(Eq. 4) and manifest ``z`` (flattened, ``(P * q,)``) and a table. The acquisition surface
+``UCB(z) = mu(z) + kappa(z) sigma(z)`` of the batch's first pick is drawn only when the batch was
+proposed by the saved model (same model hash) *and* the surface evaluated at the first pick
+reproduces the manifest's ``ucb`` of that pick; any other batch gets a note saying why its surface
+is absent, so nothing disagrees with the saved model.
 Rows are also stamped ``phase = 0``: on the ``phase`` timeline the last batch shows.
 
 Entities:
@@ -90,15 +91,34 @@ def _table(batch: ProposalBatch, note: str, tiers: Sequence[str]) -> str:
     return "\n".join(lines)
 
 
+def saved_space_points(batch: ProposalBatch, saved_hash: str | None,
+                       saved_z: dict[str, np.ndarray]) -> tuple[list[int], np.ndarray, str]:
+    """The batch's points in the saved model's latent space: ``(kept indices, z (k, q), space)``.
+
+    A batch proposed by the saved model keeps its manifest ``z``. Another model's latent space
+    is not the saved one: its proposals are drawn where the saved model put them once ingested
+    (``saved_z``: episode id -> row of the saved ``Z``), and left out while pending.
+    """
+    if saved_hash is None or batch.model_hash == saved_hash:
+        return list(range(len(batch))), batch.z, "proposing model"
+    keep = [k for k, i in enumerate(batch.ids) if i in saved_z]
+    z = np.asarray([saved_z[batch.ids[k]] for k in keep]).reshape(len(keep), batch.z.shape[1])
+    return keep, z, "saved model (ingested episodes)"
+
+
 def log_proposals(rec: rr.RecordingStream, batches: Sequence[ProposalBatch], tiers: Sequence[str],
                   dims: Sequence[int], tier_of: dict[str, int],
-                  surfaces: dict[int, tuple[list[Surface] | None, str]]) -> None:
+                  surfaces: dict[int, tuple[list[Surface] | None, str]], *,
+                  saved_hash: str | None = None,
+                  saved_z: dict[str, np.ndarray] | None = None) -> None:
     """Log the ``/proposals`` subtree.
 
     Args:
         batches: the proposal batches; tiers: tier names; dims: latent dimensions drawn.
         tier_of: episode id -> tier index for proposals already labelled (others are grey).
         surfaces: iteration -> :func:`acquisition_surface` of that batch (missing: none drawn).
+        saved_hash, saved_z: the saved model's hash and episode id -> latent point, so that the
+            points drawn are in its latent space (:func:`saved_space_points`).
     """
     n_tiers = len(tiers)
     rec.log(ROOT, style.tier_annotation(tiers), static=True)
@@ -106,15 +126,17 @@ def log_proposals(rec: rr.RecordingStream, batches: Sequence[ProposalBatch], tie
         rec.set_time("iteration", sequence=b.iteration)
         rec.set_time("phase", sequence=0)
         tier = np.asarray([tier_of.get(i, -1) for i in b.ids], dtype=np.int64)
-        P = plot_coordinates(b.z, dims, b.mu)
+        keep, z, space = saved_space_points(b, saved_hash, saved_z or {})
+        P = plot_coordinates(z, dims, b.mu[keep])
         archetype = rr.Points3D if P.shape[1] == 3 else rr.Points2D
         radii = np.full(len(b), style.PROPOSAL_RADIUS, dtype=np.float32)
-        rec.log(f"{ROOT}/points", archetype(P, colors=style.tier_colors(tier, n_tiers),
-                                            class_ids=style.class_ids(tier, n_tiers),
-                                            labels=list(b.ids), radii=radii))
+        rec.log(f"{ROOT}/points", archetype(P, colors=style.tier_colors(tier[keep], n_tiers),
+                                            class_ids=style.class_ids(tier[keep], n_tiers),
+                                            labels=[b.ids[k] for k in keep], radii=radii[keep]))
         rec.log(f"{ROOT}/scores", rr.AnyValues(episode_id=list(b.ids), mu=b.mu, sigma=b.sigma,
                                                kappa=b.kappa, ucb=b.ucb,
-                                               believed_tier=b.believed_tier))
+                                               believed_tier=b.believed_tier,
+                                               z=b.z.reshape(-1), latent_space=[space]))
         surfs, note = surfaces.get(b.iteration, (None, "not computed"))
         rec.log(f"{ROOT}/table", rr.TextDocument(_table(b, note, tiers),
                                                  media_type=rr.MediaType.MARKDOWN))

@@ -232,7 +232,11 @@ def build_recording(campaign_dir: str | Path, out_path: str | Path | None = None
                                   mean=mean_at_Z, last_iteration=data.last_iteration)
                 reward.log_reward(rec, values, model.Z, m_ids, m_tier, tiers, m_ids[anchor])
             if data.batches:
-                proposals.log_proposals(rec, data.batches, tiers, dims, tier_of, surfaces)
+                saved_z = ({} if model is None else
+                           dict(zip(m_ids, np.asarray(model.Z, dtype=np.float64), strict=True)))
+                proposals.log_proposals(rec, data.batches, tiers, dims, tier_of, surfaces,
+                                        saved_hash=None if model is None else model.model_hash,
+                                        saved_z=saved_z)
             diagnostics.log_diagnostics(rec, ep.tier, ep.iteration, _fit_points(data))
             rec.flush()
         finally:
