@@ -220,3 +220,20 @@ def test_episodes_ingested_after_the_fit_are_left_out_of_the_latent_space(stale_
     ucb = depth_image(rrd["/proposals/acquisition/z0_z1/ucb"])
     assert np.mean(ucb > first["ucb"]) < 0.05
     assert "/proposals/acquisition/z0_z1/kappa" not in rrd.entities  # fixed kappa: no image
+
+
+def test_a_bad_proposal_manifest_is_one_error_naming_file_and_field(full_campaign, copy_campaign):
+    from typer.testing import CliRunner
+
+    from cli.main import app
+
+    campaign = copy_campaign(full_campaign)
+    path = campaign / "proposals" / "iter_002" / "manifest.json"
+    obj = json.loads(path.read_text())
+    obj["proposals"][3]["mu"] = "high"
+    path.write_text(json.dumps(obj))
+    result = CliRunner().invoke(app, ["view", "--campaign", str(campaign)])
+    assert result.exit_code == 2
+    assert result.stderr.count("\n") == 1
+    assert "iter_002/manifest.json" in result.stderr and "proposals/3/mu" in result.stderr
+    assert not (campaign / "ordirl.rrd").exists()
