@@ -13,8 +13,11 @@ from ordirl_batch.constants import DEFAULT_BATCH_SIZE, EXPLOIT_KAPPA
 from ordirl_batch.errors import InputDataError
 
 # Eq. (8)'s interval width as a share of the search box span; the paper asks for (0, 0.5).
-# benchmarks/propose.py (lambda sweep on the Sec. IV-A toy task) is where this value comes from.
-DEFAULT_LAMBDA = 0.2
+# benchmarks/propose.py --part toy (Sec. IV-A task, 20 demos, two explore batches of 5, 10 seeds):
+# reward RMSE 0.796 +- 0.048 at lambda = 0.1, the lowest of 0.05 / 0.1 / 0.2 / 0.3 / 0.45
+# (0.847, 0.796, 0.832, 0.834, 0.825); paired against 0.2: -0.036 +- 0.042, lower in 8/10 seeds;
+# against 0.05: -0.051 +- 0.047. The differences are small: a weak preference, not a sharp optimum.
+DEFAULT_LAMBDA = 0.1
 MODES = ("exploit", "explore")
 
 
