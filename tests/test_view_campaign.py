@@ -237,3 +237,20 @@ def test_a_bad_proposal_manifest_is_one_error_naming_file_and_field(full_campaig
     assert result.stderr.count("\n") == 1
     assert "iter_002/manifest.json" in result.stderr and "proposals/3/mu" in result.stderr
     assert not (campaign / "ordirl.rrd").exists()
+
+
+def test_one_dimensional_latent_space_is_one_row_against_the_reward(ingested_campaign,
+                                                                    copy_campaign, tmp_path):
+    from ordirl_batch.model.stage import load_model
+
+    campaign = copy_campaign(ingested_campaign)
+    fit(campaign, latent_dim=1)
+    report = build_recording(campaign, tmp_path / "v1.rrd", grid_size=GRID)
+    assert report.reward_slices == ("z0",)
+    rrd = read_rrd(tmp_path / "v1.rrd")
+    model = load_model(campaign)
+    mean, _ = model.reward.predict(model.Z)
+    # 1-D: points drawn at (z, predicted mean); the reward is a one-row image.
+    pts = np.array(rrd["/latent/episodes"].values("Points2D:positions")[-1])
+    np.testing.assert_allclose(pts, np.column_stack([model.Z[:, 0], mean]), atol=1e-5)
+    assert depth_image(rrd["/reward/z0/mean"]).shape == (1, GRID)
