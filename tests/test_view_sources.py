@@ -54,8 +54,9 @@ def test_pose_campaign_draws_its_own_channels(make_episode, tmp_path):
     c = Campaign(campaign)
     m = c.read_manifest()
     assert m.channels[:3] == ("x", "y", "z")
-    report = build_recording(campaign, tmp_path / "v.rrd")
+    report = build_recording(campaign, tmp_path / "v.rrd", urdf=tmp_path / "unused.urdf")
     assert report.ee_source == "pose channels"
+    assert any("--urdf not used" in n for n in report.notes)
     rrd = read_rrd(tmp_path / "v.rrd")
     df = c.read_dataset(m)
     Y = promp.trajectory(np.asarray(df["weights"].to_list()), m.n_basis, m.n_dofs, n_steps=101)

@@ -179,6 +179,9 @@ def build_recording(campaign_dir: str | Path, out_path: str | Path | None = None
     report.n_pending = len(pending)
     trajs += pending
     chain, report.ee_source = _robot_chain(data, urdf)
+    if urdf is not None and chain is None:
+        report.notes.append("--urdf not used: a pose campaign's paths are its own channels and "
+                            "its joint angles are unknown")
     poses = {}
     if chain is None and report.ee_source == "none":
         poses = _pose_paths(data, trajs, n_steps)
