@@ -39,6 +39,8 @@ def status_command(campaign: CampaignDir = Path("campaign"), as_json: AsJson = F
     table.add_row("all", str(report.n_episodes), *(str(report.per_tier[t]) for t in report.tiers),
                   str(report.n_episodes - report.n_labelled), "")
     out.print(table)
+    cells = [f"Iter. {it.iteration}: {_pm(it.mean_tier, it.std_tier)}" for it in report.iterations]
+    out.print("Table II (mean tier ± std): " + " | ".join(cells), soft_wrap=True)
     for b in report.batches:
         if b.n_labelled < b.n_proposals:
             out.print(f"batch {b.iteration}: {b.n_ingested}/{b.n_proposals} ingested, "

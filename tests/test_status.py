@@ -62,6 +62,7 @@ def test_status_cli_json_and_table(campaign_with_iterations):
     assert obj["n_episodes"] == df.height and len(obj["iterations"]) == 2
     res = runner.invoke(app, ["status", "--campaign", str(camp.root)])
     assert res.exit_code == 0 and "mean tier" in res.stdout and "±" in res.stdout
+    assert "Table II (mean tier ± std): Iter. 0: " in res.stdout and "| Iter. 1: " in res.stdout
 
 
 def test_status_of_a_missing_campaign_is_one_line(tmp_path):
