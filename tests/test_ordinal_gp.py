@@ -131,6 +131,10 @@ def test_large_data_switches_to_learned_inducing_points(tier_data, fast_gp):
     gp = fast_gp(max_full=30, n_inducing=12, max_iter=60).fit(X, y)
     assert gp.sparse and gp.state_dict()["Zu"].shape == (12, 2)
     assert np.mean(gp.predict_proba(X).argmax(1) == y) >= 0.75
+    new = gp.condition_on(np.array([[0.5, 0.5], [0.1, 0.9]]), np.array([2, 0]), max_iter=20)
+    assert new.sparse and new.n_train == 52 and new.hyperparameters == gp.hyperparameters
+    np.testing.assert_array_equal(new.state_dict()["Zu"], gp.state_dict()["Zu"])
+    assert new.elbo is not None and np.isfinite(new.elbo)
     small = fast_gp(max_iter=5).fit(X[:30], y[:30])
     assert not small.sparse
 
@@ -142,6 +146,10 @@ def test_state_dict_round_trip_gives_identical_predictions(fitted_gp):
     np.testing.assert_array_equal(again.predict(Xs)[0], gp.predict(Xs)[0])
     np.testing.assert_array_equal(again.predict(Xs)[1], gp.predict(Xs)[1])
     assert again.hyperparameters == gp.hyperparameters
+    # A loaded model conditions exactly as the original (the propose stage's believer).
+    Xn, yn = np.array([[0.3, 0.6]]), np.array([2])
+    np.testing.assert_array_equal(again.condition_on(Xn, yn).predict(Xs)[0],
+                                  gp.condition_on(Xn, yn).predict(Xs)[0])
 
 
 # --- an independent computation of the variational optimum --------------------------------------
