@@ -1,10 +1,11 @@
 """UCB in the latent space (Eq. 4) and its maximisation over the search box (Eq. 5).
 
 ``UCB(z) = mu(z) + kappa(z) sigma(z)`` on the latent reward ``f`` of the ordinal GP. The maximiser
-scores a scrambled Sobol set of candidates (``scipy.stats.qmc``), starts L-BFGS-B (scipy) from the
-best of them with gradients from the model's differentiable posterior, and keeps the best point
-that stays at least ``min_separation`` (in unit-box coordinates) away from the points to avoid
-(the pending points of the batch).
+scores a scrambled Sobol set of candidates (``torch.quasirandom.SobolEngine``, a scrambled Sobol
+sequence as ``scipy.stats.qmc.Sobol`` but without importing ``scipy.stats``, ~0.7 s of CPU in a
+whole ``ordirl propose``), starts L-BFGS-B (scipy) from the best of them with gradients from the
+model's differentiable posterior, and keeps the best point that stays at least ``min_separation``
+(in unit-box coordinates) away from the points to avoid (the pending points of the batch).
 """
 
 from __future__ import annotations
@@ -15,7 +16,6 @@ from typing import Protocol
 import numpy as np
 import torch
 from scipy.optimize import minimize
-from scipy.stats import qmc
 
 from ordirl_batch.acquisition.box import SearchBox
 from ordirl_batch.acquisition.kappa import KappaRule
@@ -132,7 +132,8 @@ def maximise_ucb(model: RewardPosterior, box: SearchBox, rule: KappaRule, *, see
     q = box.dim
     avoid_U = box.to_unit(np.zeros((0, q)) if avoid is None else np.atleast_2d(avoid))
     m = 1 << int(np.ceil(np.log2(max(options.n_candidates, 2))))
-    U = qmc.Sobol(d=q, scramble=True, seed=np.random.default_rng(seed)).random(m)
+    sobol = torch.quasirandom.SobolEngine(dimension=q, scramble=True, seed=int(seed) % (1 << 62))
+    U = sobol.draw(m, dtype=torch.float64).numpy()
     ok = _far_enough(U, avoid_U, options.min_separation)
     if not ok.any():
         raise InputDataError(f"no candidate is {options.min_separation} away from the "
