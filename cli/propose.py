@@ -12,8 +12,10 @@ from cli.common import handles_errors, out
 CampaignDir = Annotated[Path, typer.Option("--campaign", help="Campaign directory.")]
 Mode = Annotated[str, typer.Option("--mode", help="exploit (kappa = 2) or explore (Eq. 8).")]
 Kappa = Annotated[float | None, typer.Option("--kappa", help="A fixed kappa (with exploit).")]
+LAMBDA_HELP_DEFAULT = 0.1  # = propose.config.DEFAULT_LAMBDA (not imported: --help stays torch-free)
 Lambda = Annotated[float | None, typer.Option(
-    "--lambda", help="Eq. 8 interval width, share of the search box span (explore).")]
+    "--lambda", help="Eq. 8 interval width, share of the search box span (explore only; "
+                     f"default {LAMBDA_HELP_DEFAULT}).")]
 N = Annotated[int, typer.Option("--n", help="Proposals in the batch.")]
 Seed = Annotated[int, typer.Option("--seed", help="Random seed (same seed, same batch).")]
 Urdf = Annotated[Path | None, typer.Option("--urdf", help="URDF with the joint limits.")]

@@ -132,3 +132,11 @@ def test_bad_options_are_one_line_errors(loop, tmp_path):
     res = run("propose", "--campaign", tmp_path / "missing", code=2)
     assert "manifest" in res.stderr
     assert digest(root / "proposals") == before
+
+
+def test_help_states_the_lambda_default():
+    from cli.propose import LAMBDA_HELP_DEFAULT
+
+    assert LAMBDA_HELP_DEFAULT == DEFAULT_LAMBDA
+    res = run("propose", "--help")
+    assert "--lambda" in res.stdout and "--kappa" in res.stdout
