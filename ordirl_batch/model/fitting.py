@@ -99,22 +99,16 @@ class Fitted:
 
 def fit_from_starts(pb: Problem, pack: Packing, Zu0: np.ndarray,
                     starts: list[tuple[np.ndarray, float]], max_iter: int) -> Fitted:
-    """Each start: the variational block alone (natural-gradient steps for the full VGP, a
-    quarter of the budget of L-BFGS-B for the sparse one), then everything jointly; the start
-    with the lowest loss wins (ties go to the earlier start)."""
+    """Joint fit (used for the sparse SVGP). Each start: the variational block alone (a quarter
+    of the budget; all of it when the hyperparameters are fixed), then everything jointly; the
+    start with the lowest loss wins (ties go to the earlier start)."""
     best: Fitted | None = None
     for log_ls, log_os in starts:
-        if pack.kind == "oa":
-            ls_t, s_t = torch.as_tensor(np.exp(log_ls)), torch.tensor(math.exp(log_os))
-            v1, v2 = solve_full(pb, ls_t, s_t, max_iter=0 if pack.learn_hyper else max_iter)
-            Zu = Zu0
-            f = float(loss(pb, pack, torch.as_tensor(pack.pack(v1, v2, Zu, log_ls, log_os, True)),
-                           Zu, log_ls, log_os, True))
-        else:
-            v1, v2 = pack.initial()
-            x = pack.pack(v1, v2, Zu0, log_ls, log_os, fixed=True)
-            x, f = optimise(pb, pack, x, Zu0, log_ls, log_os, max_iter // 4 + 1, fixed=True)
-            v1, v2, Zu, _, _ = pack.unpack_np(x, Zu0, log_ls, log_os, fixed=True)
+        v1, v2 = pack.initial()
+        x = pack.pack(v1, v2, Zu0, log_ls, log_os, fixed=True)
+        budget = max_iter // 4 + 1 if pack.learn_hyper else max_iter
+        x, f = optimise(pb, pack, x, Zu0, log_ls, log_os, budget, fixed=True)
+        v1, v2, Zu, _, _ = pack.unpack_np(x, Zu0, log_ls, log_os, fixed=True)
         if pack.learn_hyper:
             x, f = optimise(pb, pack, pack.pack(v1, v2, Zu, log_ls, log_os), Zu, log_ls, log_os,
                             max_iter, fixed=False)

@@ -58,24 +58,6 @@ def marginals(
     return mean, var.clamp_min(MIN_VAR)
 
 
-def joint(
-    X: Tensor,
-    Zu: Tensor,
-    L: Tensor,
-    q_mu: Tensor,
-    q_sqrt: Tensor,
-    lengthscale: Tensor,
-    outputscale: Tensor,
-) -> tuple[Tensor, Tensor]:
-    """Mean ``(m,)`` and full covariance ``(m, m)`` of ``q(f(X))`` (zero prior mean)."""
-    Kux = matern32(Zu, X, lengthscale, outputscale)
-    A = torch.linalg.solve_triangular(L, Kux, upper=False)
-    SA = q_sqrt.transpose(-1, -2) @ A
-    cov = matern32(X, X, lengthscale, outputscale) - A.transpose(-1, -2) @ A
-    cov = cov + SA.transpose(-1, -2) @ SA
-    return A.transpose(-1, -2) @ q_mu, 0.5 * (cov + cov.transpose(-1, -2))
-
-
 def whiten(mean: Tensor, cov: Tensor, L: Tensor) -> tuple[Tensor, Tensor]:
     """The whitened parameters ``(m, S)`` of ``N(mean, cov)`` over ``f_u = L v``: the warm start of
     a model whose inducing inputs changed (``m = L^{-1} mean``, ``S = chol(L^{-1} cov L^{-T})``)."""
