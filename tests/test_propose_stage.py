@@ -61,6 +61,12 @@ def test_same_seed_same_batch_and_explore_differs(fitted_campaign_template, tmp_
     assert zs[0] == zs[1]
     assert zs[0] != zs[2]
 
+    def spread(Z):  # mean pairwise distance in the latent space
+        Z = np.asarray(Z)
+        return np.mean([np.linalg.norm(a - b) for i, a in enumerate(Z) for b in Z[i + 1:]])
+
+    assert spread(zs[2]) > spread(zs[0])
+
 
 def test_urdf_limits_and_iteration_numbering(fresh_campaign):
     from ordirl_batch.propose.limits import from_urdf
