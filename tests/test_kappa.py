@@ -56,12 +56,25 @@ def test_uniform_samples_give_the_exploit_kappa():
 def test_two_dimensions_volume_ratio_and_corners():
     box = SearchBox(np.array([0.0, -1.0]), np.array([4.0, 1.0]))
     samples = np.array([[2.0, 0.0], [2.1, 0.05], [0.1, -0.95], [3.0, 0.9]])
-    rule = VariableKappa(samples, box, 0.25)  # half-widths 0.5 and 0.25
+    rule = VariableKappa(samples, box, 0.25)  # sides sqrt(0.25) S: half-widths 1.0 and 0.5
     Z = np.array([[2.0, 0.0], [0.0, -1.0], [4.0, 0.0]])
-    # vol(I)/vol(B) = lambda^2 inside; a quarter at a corner; half at an edge.
-    np.testing.assert_allclose(rule.expected(Z), 4 * np.array([0.0625, 0.0625 / 4, 0.0625 / 2]))
+    # vol(I)/vol(B) = lambda inside (E = lambda N_s as in 1-D); a quarter at a corner, half at an
+    # edge.
+    np.testing.assert_allclose(rule.expected(Z), 4 * np.array([0.25, 0.25 / 4, 0.25 / 2]))
     np.testing.assert_array_equal(rule.count(Z), [2, 1, 0])
-    np.testing.assert_allclose(rule(Z), [2 * 0.25 / 2, 2 * 0.0625, 10.0])
+    np.testing.assert_allclose(rule(Z), [2 * 1.0 / 2, 2 * 0.25 / 1, 10.0])
+
+
+def test_in_three_dimensions_uniform_samples_still_give_the_exploit_kappa():
+    # E[n] = lambda N_s in any dimension, so an even spread gives kappa = 2 as in 1-D.
+    box = SearchBox(np.zeros(3), np.ones(3))
+    g = (np.arange(10) + 0.5) / 10
+    grid = np.stack(np.meshgrid(g, g, g, indexing="ij"), axis=-1).reshape(-1, 3)
+    rule = VariableKappa(grid, box, 0.125)  # sides 0.5: 5 grid points per side inside
+    Z = np.array([[0.52, 0.52, 0.52], [0.31, 0.62, 0.52]])
+    np.testing.assert_allclose(rule.expected(Z), 0.125 * 1000)
+    np.testing.assert_array_equal(rule.count(Z), [125, 125])
+    np.testing.assert_allclose(rule(Z), 2.0)
 
 
 def test_pending_points_are_counted():

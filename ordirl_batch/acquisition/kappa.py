@@ -6,12 +6,14 @@ expected there under a uniform spread of the ``N_s`` samples, ``E[n] = lambda N_
 ``n`` actually there, and ``kappa = min(2 E[n] / n, 10)``. Near the bounds the interval is
 intersected with the box (Sec. III-A, last paragraph), so ``E[n]`` shrinks with it.
 
-In ``q`` dimensions we use the box
-``I_lambda(z) = prod_j (z_j - lambda S_j / 2, z_j + lambda S_j / 2)``
-intersected with the search box ``B``, and ``E[n] = N_s vol(I_lambda(z) ∩ B) / vol(B)`` (the count
-of a uniform spread over ``B``). In one dimension, away from the bounds, this is exactly
-``lambda N_s``. ``n`` counts the samples (data and pending points of the batch) strictly inside the
-interval; ``n = 0`` gives the cap, 10.
+In ``q`` dimensions we keep what ``lambda`` means in the paper, the share of the search box
+``B`` that the interval covers (so that ``E[n] = lambda N_s`` away from the bounds, whatever
+``q``): ``I_lambda(z)`` is the box around ``z`` whose side is ``lambda^(1/q) S_j`` in each
+dimension ``j``, intersected with ``B``, and ``E[n] = N_s vol(I_lambda(z) ∩ B) / vol(B)``. In one
+dimension this is exactly the paper's interval. (A side of ``lambda S_j`` in every dimension would
+cover ``lambda^q`` of the box: with ``lambda = 0.1`` in a 3-D latent space, 0.1% of it, so almost
+every interval would be empty and kappa would sit at its cap everywhere.) ``n`` counts the samples
+(data and pending points of the batch) strictly inside the interval; ``n = 0`` gives the cap, 10.
 """
 
 from __future__ import annotations
@@ -63,9 +65,14 @@ class FixedKappa:
         return self
 
 
+def half_widths(box: SearchBox, lambda_: float) -> np.ndarray:
+    """Half the side of ``I_lambda(z)`` per dimension, ``lambda^(1/q) S / 2``, shape ``(q,)``."""
+    return lambda_ ** (1.0 / box.dim) * box.span / 2
+
+
 def intersected_lengths(Z: np.ndarray, box: SearchBox, lambda_: float) -> np.ndarray:
     """Side lengths of ``I_lambda(z) ∩ B`` per dimension, shape ``(m, q)`` (0 outside ``B``)."""
-    h = lambda_ * box.span / 2
+    h = half_widths(box, lambda_)
     lo = np.maximum(Z - h, box.lower)
     hi = np.minimum(Z + h, box.upper)
     return np.clip(hi - lo, 0.0, None)
@@ -80,7 +87,7 @@ def expected_count(Z: np.ndarray, box: SearchBox, lambda_: float, n_samples: int
 def interval_count(Z: np.ndarray, samples: np.ndarray, box: SearchBox,
                    lambda_: float) -> np.ndarray:
     """``n(I_lambda(z))``: samples strictly inside the interval (and in ``B``), shape ``(m,)``."""
-    h = lambda_ * box.span / 2
+    h = half_widths(box, lambda_)
     if samples.shape[0] == 0:
         return np.zeros(Z.shape[0], dtype=np.int64)
     inside = np.abs(Z[:, None, :] - samples[None, :, :]) < h  # (m, N, q)
@@ -95,8 +102,8 @@ class VariableKappa:
     Attributes:
         samples: the samples counted in the density (data and pending points), shape ``(N_s, q)``.
         box: the search box ``B`` (its span is ``S``).
-        lambda_: interval width as a share of ``S``, in ``(0, 0.5)`` as the paper says (we accept
-            ``(0, 1]``).
+        lambda_: the share of the box the interval covers (its width as a share of ``S`` in
+            1-D), in ``(0, 0.5)`` as the paper says (we accept ``(0, 1]``).
         cap: the cap of Eq. (8), 10.
     """
 
@@ -140,7 +147,7 @@ class VariableKappa:
         raw = 2.0 * E / safe_n  # Eq. (8)
         kappa = np.where((n == 0) | (raw >= self.cap), self.cap, raw)
         # d E / d z_j = N_s / vol(B) * prod_{k != j} L_k * d L_j / d z_j.
-        h = self.lambda_ * self.box.span / 2
+        h = half_widths(self.box, self.lambda_)
         dL = ((Z + h < self.box.upper).astype(np.float64)
               - (Z - h > self.box.lower).astype(np.float64))
         dL = np.where(L > 0, dL, 0.0)
