@@ -125,6 +125,7 @@ def dataset_dtypes(manifest: Manifest) -> dict[str, pl.DataType]:
         "episode_id": pl.String(), "source": pl.String(), "sha256": pl.String(),
         "tier": pl.Enum(list(manifest.tiers)), "rater": pl.String(), "note": pl.String(),
         "iteration": pl.Int64(), "duration_s": pl.Float64(), "n_samples": pl.Int64(),
+        "rate_hz": pl.Float64(),
         "weights": pl.Array(pl.Float64, D), "recon_rmse": pl.Float64(),
         "partial": pl.Boolean(), "pos_min": pl.Array(pl.Float64, d),
         "pos_max": pl.Array(pl.Float64, d),

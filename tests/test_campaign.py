@@ -25,7 +25,7 @@ def _rows(m, n=2):
         "episode_id": [f"ep{i}" for i in range(n)], "source": ["x.mcap"] * n,
         "sha256": ["0" * 64] * n, "tier": ["good", None][:n], "rater": [None] * n,
         "note": ["ok", None][:n], "iteration": [0] * n, "duration_s": [1.0] * n,
-        "n_samples": [10] * n, "weights": [np.arange(D, dtype=float)] * n,
+        "n_samples": [10] * n, "rate_hz": [100.0] * n, "weights": [np.arange(D, dtype=float)] * n,
         "recon_rmse": [0.1] * n, "partial": [False] * n,
         "pos_min": [np.zeros(d)] * n, "pos_max": [np.ones(d)] * n,
     }, schema=empty_dataset(m).schema)

@@ -32,6 +32,7 @@ def test_round_trip_known_trajectory(make_episode, tmp_path):
     assert m.channels == JOINTS and m.n_basis == B and m.n_phase == 200
     row = df.row(0, named=True)
     assert row["n_samples"] == T and row["duration_s"] == pytest.approx((T - 1) / 250.0)
+    assert row["rate_hz"] == pytest.approx(250.0)
     W = np.asarray(row["weights"])
     Y_hat = promp.trajectory(W, B, d, n_steps=T)[0]  # weights -> trajectory at the demo's rate
     Y_lin = Y.copy()

@@ -54,6 +54,7 @@ class EpisodeData:
         aligned: the moving part on the phase grid, shape ``(n_phase, d)``.
         duration_s: duration of the moving part, seconds.
         n_samples: messages read (before trimming).
+        rate_hz: median message rate of the topic, Hz (``1 / median(dt)``).
         pos_min, pos_max: per-channel range of the recorded positions, shape ``(d,)``.
     """
 
@@ -66,6 +67,7 @@ class EpisodeData:
     aligned: np.ndarray
     duration_s: float
     n_samples: int
+    rate_hz: float
     partial: bool
     pos_min: np.ndarray
     pos_max: np.ndarray
@@ -80,6 +82,13 @@ def sha256_file(path: str | Path) -> str:
         for block in iter(lambda: f.read(1 << 20), b""):
             h.update(block)
     return h.hexdigest()
+
+
+def _rate_hz(t: np.ndarray) -> float:
+    """Median message rate of times ``t (n,)`` in seconds; 0 when it cannot be told."""
+    dt = np.diff(t)
+    dt = dt[dt > 0]
+    return float(1.0 / np.median(dt)) if dt.size else 0.0
 
 
 def process_file(path: str | Path, spec: EpisodeSpec) -> EpisodeData:
@@ -112,6 +121,7 @@ def process_file(path: str | Path, spec: EpisodeSpec) -> EpisodeData:
         aligned=resample_phase(t, Y, spec.n_phase),
         duration_s=float(t[-1] - t[0]),
         n_samples=raw.n_samples,
+        rate_hz=_rate_hz(raw.t),
         partial=raw.partial,
         pos_min=raw.positions.min(axis=0),
         pos_max=raw.positions.max(axis=0),

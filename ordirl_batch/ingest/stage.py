@@ -121,6 +121,7 @@ def _new_rows(eps: list[EpisodeData], labels: list[Label | None], manifest: Mani
         "iteration": [_iteration(ep) for ep in eps],
         "duration_s": [ep.duration_s for ep in eps],
         "n_samples": [ep.n_samples for ep in eps],
+        "rate_hz": [ep.rate_hz for ep in eps],
         "weights": W,
         "recon_rmse": rmse,
         "partial": [ep.partial for ep in eps],

@@ -4,9 +4,8 @@ clipped to the joint limits."""
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 import polars as pl
@@ -32,59 +31,17 @@ class Timing:
         return np.round(np.arange(self.n_steps) * (1e9 / self.rate_hz)).astype(np.int64)
 
 
-def _summary_rate(path: str | Path, topic: str) -> float | None:
-    """``(count - 1) / (end - start)`` of ``topic`` from the MCAP summary (no message is read)."""
-    from mcap.reader import make_reader
-
-    with open(path, "rb") as f:
-        summary = make_reader(f).get_summary()
-    if summary is None or summary.statistics is None:
-        return None
-    stats = summary.statistics
-    ids = [cid for cid, ch in summary.channels.items() if ch.topic == topic]
-    count = sum(stats.channel_message_counts.get(cid, 0) for cid in ids)
-    span = (stats.message_end_time - stats.message_start_time) / 1e9
-    return (count - 1) / span if count > 1 and span > 0 else None
-
-
-def recorded_rate(paths: Sequence[str | Path], topic: str) -> float | None:
-    """Median message rate (Hz) on ``topic`` of the first readable files among ``paths`` (up
-    to 3), from their MCAP summaries (or their timestamps); None when none can be read."""
-    from ordirl_batch.io.mcap_reader import read_episode
-
-    rates = []
-    for path in paths:
-        if len(rates) == 3:
-            break
-        try:
-            rate = _summary_rate(path, topic)
-            if rate is None:
-                t = read_episode(path, topic).t
-                dt = float(np.median(np.diff(t))) if t.shape[0] > 1 else 0.0
-                rate = 1.0 / dt if dt > 0 else None
-        except Exception:  # noqa: BLE001 - a moved or damaged source only loses this estimate
-            continue
-        if rate is not None:
-            rates.append(rate)
-    return float(np.median(rates)) if rates else None
-
-
-def timing_from_dataset(df: pl.DataFrame, topic: str) -> Timing:
-    """The demos' rate and the median duration of their moving part (``duration_s``).
-
-    The rate is read from the demonstrations' source files (iteration 0 first) when they are
-    still there; otherwise it is estimated as ``(n_samples - 1) / duration_s`` (an upper bound:
-    ``n_samples`` counts the still ends that ``duration_s`` leaves out).
-    """
-    rows = df.filter(~pl.col("partial")) if df.filter(~pl.col("partial")).height else df
-    rows = rows.filter((pl.col("duration_s") > 0) & (pl.col("n_samples") > 1))
+def timing_from_dataset(df: pl.DataFrame) -> Timing:
+    """The demos' median message rate (``rate_hz``) and the median duration of their moving part
+    (``duration_s``), over the complete (not partial) episodes when there are any."""
+    complete = df.filter(~pl.col("partial"))
+    rows = complete if complete.height else df
+    rows = rows.filter((pl.col("duration_s") > 0) & (pl.col("rate_hz") > 0))
     if rows.height == 0:
-        raise CampaignError("no episode with a positive duration to take the proposals' rate from")
-    dur = rows["duration_s"].to_numpy().astype(np.float64)
-    rate = recorded_rate(rows.sort("iteration")["source"].to_list(), topic)
-    if rate is None:
-        rate = float(np.median((rows["n_samples"].to_numpy().astype(np.float64) - 1.0) / dur))
-    return Timing(rate_hz=rate, duration_s=float(np.median(dur)))
+        raise CampaignError("no episode with a positive duration and rate to take the proposals' "
+                            "timing from")
+    return Timing(rate_hz=float(rows["rate_hz"].median()),
+                  duration_s=float(rows["duration_s"].median()))
 
 
 @dataclass(frozen=True)

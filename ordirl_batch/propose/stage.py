@@ -65,7 +65,7 @@ def propose(campaign_dir: str | Path, config: ProposeConfig | None = None) -> Pr
     rule = _kappa_rule(config, Z[y >= 0], box)
     limits = (joint_limits.from_urdf(config.urdf, manifest.channels) if config.urdf
               else joint_limits.from_dataset(df))
-    timing = timing_from_dataset(df, manifest.topic)
+    timing = timing_from_dataset(df)
     iteration = next_iteration(campaign, manifest)
     new_ids = [episode_id(iteration, i) for i in range(config.n)]
     clash = sorted(set(new_ids) & set(ids))
