@@ -7,29 +7,25 @@ from __future__ import annotations
 
 import typer
 
+from cli import demo, fit, ingest, propose, sim, status, view
+
 app = typer.Typer(
     name="ordirl",
-    help="Learn a reward from tier-graded robot demonstrations (OrdIRL) and propose what to try next.",
+    help="Learn a reward from tier-graded robot demonstrations (OrdIRL) and propose what to try "
+    "next.",
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,
 )
 
-# Commands are registered below, one module each (cli/<command>.py).
-from cli import ingest as _ingest  # noqa: E402
-app.command("ingest")(_ingest.ingest_command)
-from cli import sim as _sim  # noqa: E402
-app.add_typer(_sim.app, name="sim")
-from cli import demo as _demo  # noqa: E402
-app.command("demo")(_demo.demo)
-from cli import propose as _propose  # noqa: E402
-app.command("propose")(_propose.propose_command)
-from cli import status as _status  # noqa: E402
-app.command("status")(_status.status_command)
-from cli import view as _view  # noqa: E402
-app.command("view")(_view.view_command)
-from cli import fit as _fit  # noqa: E402
-app.command("fit")(_fit.fit_command)
+# The stages in the order a campaign runs them, then the simulator and the closed loop.
+app.command("ingest")(ingest.ingest_command)
+app.command("fit")(fit.fit_command)
+app.command("propose")(propose.propose_command)
+app.command("status")(status.status_command)
+app.command("view")(view.view_command)
+app.add_typer(sim.app, name="sim")
+app.command("demo")(demo.demo)
 
 
 def main() -> None:  # pragma: no cover - console-script entry point

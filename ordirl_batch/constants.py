@@ -23,7 +23,7 @@ POSE_CHANNELS = ("x", "y", "z", "qx", "qy", "qz", "qw")
 LABEL_METADATA = "ordirl.label"
 PROPOSAL_METADATA = "ordirl.proposal"
 
-# --- Campaign directory layout ---------------------------------------------------------------------
+# --- Campaign directory layout ---------------------------------------------------------------
 MANIFEST_FILE = "manifest.json"
 DATASET_FILE = "dataset.parquet"
 MODEL_DIR = "model"
@@ -31,7 +31,7 @@ PROPOSALS_DIR = "proposals"
 RECORDING_FILE = "ordirl.rrd"
 LABELS_TEMPLATE_FILE = "labels_template.csv"
 
-# --- Defaults of the paper (Sec. IV) ---------------------------------------------------------------
+# --- Defaults of the paper (Sec. IV) ---------------------------------------------------------
 DEFAULT_TIERS = ("bad", "medium", "good")
 DEFAULT_N_BASIS = 12  # Sec. IV-C: 12 kernels per degree of freedom
 DEFAULT_SIGMA = 0.25  # Sec. IV: ordinal noise, a fourth of a tier's span

@@ -116,24 +116,34 @@ def test_proposals_scores_match_their_manifests(recorded):
     assert pts.at("Points3D:class_ids", "iteration", 2) == [len(m.tiers)] * N_PROPOSALS
 
 
-def test_acquisition_surface_only_for_the_saved_models_batch(recorded):
+def test_each_batch_surface_comes_from_the_model_that_proposed_it(recorded, full_campaign):
     report, rrd, model, m, df, batches = recorded
     b1, b2 = batches
+    # Batch 1 was proposed by the first fit, which only its folder's copy still holds.
     assert b1["model_hash"] != model.model_hash == b2["model_hash"]
+    c = Campaign(full_campaign)
+    assert json.loads((c.iteration_dir(1) / "model" / "metadata.json").read_text())[
+        "model_hash"] == b1["model_hash"]
     table = rrd["/proposals/table"]
-    assert "not the saved model's" in table.at("TextDocument:text", "iteration", 1)[0]
-    assert "reproduced" in table.at("TextDocument:text", "iteration", 2)[0]
-    assert any("batch 1: acquisition surface not drawn" in n for n in report.notes)
-    first = min(b2["proposals"], key=lambda e: e["index"])
+    for k in (1, 2):
+        assert "reproduced" in table.at("TextDocument:text", "iteration", k)[0]
+    assert not any("acquisition surface not drawn" in n for n in report.notes)
     for name in report.reward_slices:
         e = rrd[f"/proposals/acquisition/{name}/ucb"]
+        assert [t["iteration"] for t, _ in e.columns["DepthImage:buffer"]] == [1, 2]
+    for b in (b1, b2):
+        first = min(b["proposals"], key=lambda e: e["index"])
+        for name in report.reward_slices:
+            ucb = depth_image(rrd[f"/proposals/acquisition/{name}/ucb"], b["iteration"] - 1)
+            assert ucb.shape == (32, 32)
+            # The first pick maximises UCB over the box (Eq. 5) with the test's small optimiser
+            # budget: it tops all but a few per cent of every slice through it.
+            assert np.mean(ucb > first["ucb"]) < 0.05
+    # Only batch 2 (explore) has a variable kappa surface (Eq. 8).
+    for name in report.reward_slices:
+        e = rrd[f"/proposals/acquisition/{name}/kappa"]
         assert [t["iteration"] for t, _ in e.columns["DepthImage:buffer"]] == [2]
-        ucb = depth_image(e)
-        assert ucb.shape == (32, 32)
-        # The first pick maximises UCB over the box (Eq. 5) with the test's small optimiser
-        # budget: it tops all but a few per cent of every slice through it.
-        assert np.mean(ucb > first["ucb"]) < 0.05
-        kappa = depth_image(rrd[f"/proposals/acquisition/{name}/kappa"])  # Eq. 8: explore
+        kappa = depth_image(e)
         assert kappa.min() >= 0 and kappa.max() <= 10.0 + 1e-6
 
 
@@ -148,7 +158,7 @@ def test_pending_proposals_are_drawn_from_their_mcaps(recorded):
         assert f"/trajectories/ee/{eid}" in rrd.entities
 
 
-def test_fit_diagnostics_per_iteration(recorded):
+def test_fit_diagnostics_per_iteration(recorded, full_campaign):
     _, rrd, model, m, df, _ = recorded
     t = np.array(tier_index(df))
     it = df["iteration"].to_numpy()
@@ -160,9 +170,13 @@ def test_fit_diagnostics_per_iteration(recorded):
     for i, v in enumerate(ls):
         got = rrd[f"/fit/lengthscale/z{i}"].values("Scalars:scalars")
         assert got[-1][0] == pytest.approx(v)
+    # One point per fit: the first fit (kept with batch 1) and the saved one.
+    first = json.loads((Campaign(full_campaign).iteration_dir(1) / "model" /
+                        "metadata.json").read_text())
     elbo = rrd["/fit/elbo"].values("Scalars:scalars")
     assert [tm["iteration"] for tm, _ in rrd["/fit/elbo"].columns["Scalars:scalars"]] == \
-        [model.metadata["iteration"]] == [1]
+        [first["iteration"], model.metadata["iteration"]] == [0, 1]
+    assert elbo[0][0] == pytest.approx(first["elbo"])
     assert elbo[-1][0] == pytest.approx(model.metadata["elbo"])
     acc = rrd["/fit/kfold_accuracy"].values("Scalars:scalars")[-1][0]
     assert acc == pytest.approx(model.metadata["kfold"]["accuracy"])

@@ -193,10 +193,14 @@ def fit_campaign(campaign_dir: str | Path, config: FitConfig) -> FitReport:
                      train_acc, kfold, hyper, float(reward.elbo), recon, timings)
 
 
-def load_model(campaign_dir: str | Path) -> FittedModel:
-    """The model saved by :func:`fit_campaign` (predictions identical to the fitted one)."""
-    campaign = Campaign(campaign_dir)
-    reward_state, gplvm_state, latent, metadata = checkpoint.load(campaign.model_dir)
+def load_model(campaign_dir: str | Path, model_dir: str | Path | None = None) -> FittedModel:
+    """The model saved by :func:`fit_campaign` (predictions identical to the fitted one).
+
+    ``model_dir`` reads another copy of a saved model instead of ``campaign_dir/model`` (each
+    proposal batch keeps the model that proposed it in ``proposals/iter_XXX/model``).
+    """
+    folder = Campaign(campaign_dir).model_dir if model_dir is None else Path(model_dir)
+    reward_state, gplvm_state, latent, metadata = checkpoint.load(folder)
     reward = OrdinalGP.from_state_dict(reward_state)
     gplvm = None if gplvm_state is None else GPLVM.from_state_dict(gplvm_state)
     return FittedModel(episode_ids=list(latent["episode_ids"]), Z=latent["Z"].numpy().copy(),

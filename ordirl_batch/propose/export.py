@@ -6,6 +6,7 @@ from __future__ import annotations
 import csv
 import io
 import re
+import shutil
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -19,6 +20,7 @@ from ordirl_batch.constants import (
     JOINT_STATE_SCHEMA,
     LABELS_TEMPLATE_FILE,
     MANIFEST_FILE,
+    MODEL_DIR,
     PROPOSAL_METADATA,
 )
 from ordirl_batch.errors import CampaignError
@@ -76,13 +78,15 @@ def check_writable(campaign: Campaign, manifest: Manifest) -> None:
 
 def write_iteration(campaign: Campaign, manifest: Manifest, iteration: int,
                     t_ns: np.ndarray, Y: np.ndarray, records: Sequence[ProposalRecord],
-                    batch_manifest: dict[str, Any]) -> Path:
+                    batch_manifest: dict[str, Any], model_dir: Path | None = None) -> Path:
     """Write ``proposals/iter_XXX/`` complete or not at all; refuse an existing folder.
 
     Args:
         Y: trajectories ``(n, T, d)``, one per record.
         batch_manifest: the folder's ``manifest.json`` (checked against
             ``schemas/proposals.schema.json``).
+        model_dir: the saved model that proposed the batch, copied to ``iter_XXX/model`` so the
+            batch can be explained (``ordirl view``) after later fits replace ``model/``.
     """
     check_writable(campaign, manifest)
     target = campaign.iteration_dir(iteration)
@@ -95,6 +99,8 @@ def write_iteration(campaign: Campaign, manifest: Manifest, iteration: int,
         atomic.write_json(tmp / MANIFEST_FILE, batch_manifest)
         atomic.write_text(tmp / LABELS_TEMPLATE_FILE,
                           labels_template([r.episode_id for r in records]))
+        if model_dir is not None:
+            shutil.copytree(model_dir, tmp / MODEL_DIR)
         if target.exists():  # appeared while we wrote: do not replace it
             raise CampaignError("proposal folder appeared while writing; not overwritten", target)
     return target

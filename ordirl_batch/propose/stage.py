@@ -113,7 +113,7 @@ def propose(campaign_dir: str | Path, config: ProposeConfig | None = None) -> Pr
         "proposals": entries,
     }
     write_iteration(campaign, manifest, iteration, timing.t_ns(), decoded.Y, records,
-                    batch_manifest)
+                    batch_manifest, model_dir=campaign.model_dir)
     # The folder is complete: only now does the campaign count the iteration.
     campaign.write_manifest(campaign.read_manifest().replace(iteration=iteration))
     return ProposeReport(iteration=iteration, directory=folder, mode=mode,

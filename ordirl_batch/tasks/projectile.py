@@ -29,7 +29,8 @@ class ProjectileTask:
 
     def __post_init__(self) -> None:
         if not 0.0 < self.alpha < np.pi / 4:
-            raise ValueError(f"alpha must be in (0, pi/4) for two distinct optima, got {self.alpha}")
+            raise ValueError(
+                f"alpha must be in (0, pi/4) for two distinct optima, got {self.alpha}")
         if self.n_tiers < 2:
             raise ValueError(f"n_tiers must be at least 2, got {self.n_tiers}")
 

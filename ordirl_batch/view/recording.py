@@ -101,28 +101,45 @@ def _pose_paths(data: ViewData, trajs: list[Trajectory], n_steps: int) -> dict[s
     return out
 
 
-def _fit_points(data: ViewData) -> list[diagnostics.FitPoint]:
-    """The saved fit's figures (``model/metadata.json``, schema ``model``) at its iteration.
+def _proposing_models(data: ViewData, notes: list[str]) -> dict[int, object]:
+    """Iteration -> the model that proposed the batch: the saved one when the hashes agree, else
+    the copy kept in ``proposals/iter_XXX/model`` (``None`` when neither can be had)."""
+    from ordirl_batch.model.stage import load_model
 
-    ``model/`` holds the last fit only, so earlier fits have no figures to show.
-    """
-    model = data.model
-    if model is None:
-        return []
-    meta = model.metadata
-    hp = model.reward.hyperparameters
-    kfold = meta.get("kfold") or {}
+    out: dict[int, object] = {}
+    for b in data.batches:
+        if data.model is not None and b.model_hash == data.model.model_hash:
+            out[b.iteration] = data.model
+        elif b.model_dir is not None:
+            try:
+                out[b.iteration] = load_model(data.root, b.model_dir)
+            except OrdirlError as e:
+                notes.append(f"batch {b.iteration}: its model copy cannot be read ({e})")
+    return out
 
+
+def _fit_points(models: list) -> list[diagnostics.FitPoint]:
+    """The figures of each distinct fit (``metadata.json``, schema ``model``) at its iteration:
+    the saved model and the copies the proposal batches keep."""
     def num(v):
         return None if v is None else float(v)
 
-    return [diagnostics.FitPoint(
-        iteration=int(meta["iteration"]), elbo=num(meta.get("elbo")),
-        kfold_accuracy=num(kfold.get("accuracy")),
-        kfold_log_likelihood=num(kfold.get("log_likelihood")),
-        train_accuracy=num(meta.get("train_accuracy")),
-        lengthscales=tuple(float(v) for v in np.atleast_1d(hp["lengthscale"])),
-        outputscale=num(hp.get("outputscale")))]
+    points, seen = [], set()
+    for model in models:
+        if model is None or model.model_hash in seen:
+            continue
+        seen.add(model.model_hash)
+        meta = model.metadata
+        hp = model.reward.hyperparameters
+        kfold = meta.get("kfold") or {}
+        points.append(diagnostics.FitPoint(
+            iteration=int(meta["iteration"]), elbo=num(meta.get("elbo")),
+            kfold_accuracy=num(kfold.get("accuracy")),
+            kfold_log_likelihood=num(kfold.get("log_likelihood")),
+            train_accuracy=num(meta.get("train_accuracy")),
+            lengthscales=tuple(float(v) for v in np.atleast_1d(hp["lengthscale"])),
+            outputscale=num(hp.get("outputscale"))))
+    return points
 
 
 def _reward_part(model, grid_size: int) -> tuple[list, tuple[int, ...], np.ndarray | None,
@@ -205,11 +222,15 @@ def build_recording(campaign_dir: str | Path, out_path: str | Path | None = None
         best = trajs[int(rows[anchor])]
     elif len(ep):
         best = trajs[int(np.argmax(ep.tier))]
-    # Eq. (8) counts the labelled samples (the Data of Algorithm 1), as `propose` does.
-    labelled = None if model is None else np.asarray(model.Z)[np.asarray(model.y) >= 0]
-    surfaces = {b.iteration: proposals.acquisition_surface(b, model, labelled, dims,
-                                                           ACQUISITION_GRID)
-                for b in data.batches}
+    # Each batch's surface comes from the model that proposed it, over its latent space; Eq. (8)
+    # counts that model's labelled samples (the Data of Algorithm 1), as `propose` does.
+    proposing = _proposing_models(data, report.notes)
+    surfaces = {}
+    for b in data.batches:
+        pm = proposing.get(b.iteration, model)
+        labelled = None if pm is None else np.asarray(pm.Z)[np.asarray(pm.y) >= 0]
+        surfaces[b.iteration] = proposals.acquisition_surface(b, pm, labelled, dims,
+                                                              ACQUISITION_GRID)
     acq_slices, has_kappa = (), False
     if data.batches and surfaces[data.batches[-1].iteration][0]:
         acq_slices = tuple(s.slice.name for s in surfaces[data.batches[-1].iteration][0])
@@ -240,7 +261,8 @@ def build_recording(campaign_dir: str | Path, out_path: str | Path | None = None
                 proposals.log_proposals(rec, data.batches, tiers, dims, tier_of, surfaces,
                                         saved_hash=None if model is None else model.model_hash,
                                         saved_z=saved_z)
-            diagnostics.log_diagnostics(rec, ep.tier, ep.iteration, _fit_points(data))
+            diagnostics.log_diagnostics(rec, ep.tier, ep.iteration,
+                                        _fit_points([*proposing.values(), model]))
             rec.flush()
         finally:
             rec.disconnect()

@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from ordirl_batch.campaign import Campaign, Manifest, tier_index
+from ordirl_batch.constants import MODEL_DIR
 from ordirl_batch.errors import CampaignError, OrdirlError
 from ordirl_batch.schemas import validate
 
@@ -60,6 +61,7 @@ class ProposalBatch:
         mode: ``exploit`` or ``explore``; fixed_kappa: the batch's fixed kappa (``None`` for the
             variable kappa of Eq. 8); lambda_: Eq. 8's interval width (explore) or ``None``.
         lower, upper: the search box ``(q,)``; manifest: the raw JSON.
+        model_dir: the copy of the proposing model kept in the folder (``None`` if absent).
     """
 
     iteration: int
@@ -79,6 +81,7 @@ class ProposalBatch:
     lower: np.ndarray
     upper: np.ndarray
     manifest: dict[str, Any]
+    model_dir: Path | None = None
 
     def __len__(self) -> int:
         return len(self.ids)
@@ -174,6 +177,7 @@ def read_batch(folder: Path) -> ProposalBatch:
         lower=np.asarray(box["lower"], dtype=np.float64),
         upper=np.asarray(box["upper"], dtype=np.float64),
         manifest=obj,
+        model_dir=folder / MODEL_DIR if (folder / MODEL_DIR).is_dir() else None,
     )
 
 
