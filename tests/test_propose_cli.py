@@ -64,7 +64,12 @@ def test_first_batch_files_records_and_iteration(loop):
     camp = loop["camp"]
     it1 = camp.iteration_dir(1)
     assert sorted(loop["it1_digest"]) == ["it001_p00.mcap", "it001_p01.mcap", "it001_p02.mcap",
-                                          "labels_template.csv", "manifest.json"]
+                                          "labels_template.csv", "manifest.json",
+                                          "model/gplvm.pt", "model/latent.pt",
+                                          "model/metadata.json", "model/reward.pt"]
+    # The batch keeps the model that proposed it: the campaign's model at that time.
+    meta = json.loads((it1 / "model" / "metadata.json").read_text())
+    assert meta["model_hash"] == json.loads((it1 / "manifest.json").read_text())["model_hash"]
     assert loop["manifest_after_first"].iteration == 1
     manifest = json.loads((it1 / "manifest.json").read_text())
     validate(manifest, "proposals")
