@@ -37,11 +37,13 @@ def parse_args(description: str, default_seeds: int, argv: Sequence[str] | None 
 
 
 def setup_numerics() -> None:
-    """One torch thread (the machine is shared), float64 by default for the GP code."""
+    """One torch thread: the matrices are small and the machine has 2 shared cores.
+
+    No default dtype is set: the GP code is float64 by construction, whatever the default.
+    """
     import torch
 
     torch.set_num_threads(1)
-    torch.set_default_dtype(torch.float64)
 
 
 def mean_ci95(values: Sequence[float]) -> tuple[float, float]:
