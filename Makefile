@@ -16,7 +16,9 @@ $(STAMP): pyproject.toml
 
 install: $(STAMP)
 
+# The demo's campaign is its own output: each run starts a new one.
 demo: $(STAMP)
+	rm -rf demo_campaign
 	$(BIN)/ordirl demo --campaign demo_campaign
 
 test: $(STAMP)
@@ -26,7 +28,8 @@ lint: $(STAMP)
 	$(BIN)/ruff check .
 
 bench: $(STAMP)
-	$(BIN)/python benchmarks/ingest.py
+	for b in ingest fit propose robot_campaign paper_iv_a paper_iv_b paper_iv_c paper_iv_d; do \
+		$(BIN)/python benchmarks/$$b.py || exit 1; done
 
 clean:
 	rm -rf $(VENV) demo_campaign
