@@ -27,7 +27,7 @@ from ordirl_batch.constants import (
     RECORDING_FILE,
 )
 from ordirl_batch.errors import CampaignError, OrdirlError
-from ordirl_batch.schemas import load_schema, validate
+from ordirl_batch.schemas import load_schema, read_json, validate
 
 FORMAT_VERSION = 1
 _VERSIONED_PACKAGES = ("ordirl-batch", "numpy", "polars", "mcap", "mcap-ros2-support")
@@ -198,11 +198,7 @@ class Campaign:
         path = self.manifest_path
         if not path.is_file():
             raise CampaignError("no campaign manifest here (run `ordirl ingest` first)", path)
-        try:
-            obj = json.loads(path.read_text())
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
-            raise CampaignError(f"manifest is not readable JSON ({e})", path) from None
-        return Manifest.from_json(obj, path)
+        return Manifest.from_json(read_json(path, "manifest", error=CampaignError), path)
 
     def write_manifest(self, manifest: Manifest) -> None:
         with _writing(self.manifest_path):

@@ -35,6 +35,22 @@ def load_schema(name: str) -> dict[str, Any]:
     return json.loads(path.read_text())
 
 
+def read_json(path: str | Path, what: str, schema: str | None = None,
+              error: type[OrdirlError] = OrdirlError) -> Any:
+    """Read the JSON file ``path`` (a ``what``, e.g. "model metadata") and, given ``schema``,
+    check it; every failure is one ``error`` naming the file (and the field)."""
+    try:
+        obj = json.loads(Path(path).read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise error(f"{what} is not readable JSON ({e})", path) from None
+    if schema is not None:
+        try:
+            validate(obj, schema, path)
+        except OrdirlError as e:
+            raise error(str(e)) from None
+    return obj
+
+
 def validate(obj: Any, name: str, source: str | Path | None = None) -> None:
     """Check ``obj`` against the schema ``name``; raise :class:`OrdirlError` naming the field."""
     try:

@@ -17,8 +17,8 @@ import numpy as np
 import torch
 
 from ordirl_batch import atomic
-from ordirl_batch.errors import ModelError, OrdirlError
-from ordirl_batch.schemas import validate
+from ordirl_batch.errors import ModelError
+from ordirl_batch.schemas import read_json, validate
 
 METADATA_FILE = "metadata.json"
 REWARD_FILE = "reward.pt"
@@ -81,14 +81,7 @@ def load(model_dir: Path) -> tuple[dict[str, Any], dict[str, Any] | None, dict[s
     meta_path = model_dir / METADATA_FILE
     if not meta_path.is_file():
         raise ModelError("no fitted model here (run `ordirl fit` first)", meta_path)
-    try:
-        metadata = json.loads(meta_path.read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
-        raise ModelError(f"model metadata is not readable JSON ({e})", meta_path) from None
-    try:
-        validate(metadata, "model", meta_path)
-    except OrdirlError as e:
-        raise ModelError(str(e)) from None
+    metadata = read_json(meta_path, "model metadata", "model", ModelError)
     reward = _load_pt(model_dir / REWARD_FILE)
     gplvm = _load_pt(model_dir / GPLVM_FILE) if metadata["latent_dim"] > 0 else None
     latent = _load_pt(model_dir / LATENT_FILE)

@@ -8,7 +8,6 @@ reward is the saved ``OrdinalGP``, the proposals' scores are the ones their mani
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -17,8 +16,8 @@ import numpy as np
 
 from ordirl_batch.campaign import Campaign, Manifest, tier_index
 from ordirl_batch.constants import MODEL_DIR
-from ordirl_batch.errors import CampaignError, OrdirlError
-from ordirl_batch.schemas import validate
+from ordirl_batch.errors import CampaignError
+from ordirl_batch.schemas import read_json
 
 
 @dataclass(frozen=True)
@@ -145,14 +144,7 @@ def _tier_number(value: str, tiers: list[str]) -> int:
 def read_batch(folder: Path) -> ProposalBatch:
     """Read ``proposals/iter_XXX/manifest.json`` (checked against its schema) as arrays."""
     path = folder / "manifest.json"
-    try:
-        obj = json.loads(path.read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
-        raise CampaignError(f"proposal manifest is not readable JSON ({e})", path) from None
-    try:
-        validate(obj, "proposals", path)
-    except OrdirlError as e:
-        raise CampaignError(str(e)) from None
+    obj = read_json(path, "proposal manifest", "proposals", CampaignError)
     entries = sorted(obj["proposals"], key=lambda e: e["index"])
     q = {len(e["z"]) for e in entries}
     if q != {int(obj["latent_dim"])}:
