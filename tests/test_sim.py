@@ -10,6 +10,7 @@ import pytest
 from ordirl_batch.constants import DEFAULT_POSE_TOPIC, FOXGLOVE_POSE_SCHEMA, JOINT_STATE_SCHEMA
 from ordirl_batch.errors import InputDataError
 from ordirl_batch.io.mcap_reader import list_topics, read_episode
+from ordirl_batch.schemas import validate
 from ordirl_batch.sim.arm import ARM_URDF, JOINT_NAMES, RECORD_RATE_HZ, Arm, forward_kinematics
 from ordirl_batch.sim.demos import DemoConfig, demo_path, make_demos
 from ordirl_batch.sim.fold_task import FoldTask
@@ -162,6 +163,7 @@ def test_demos_are_real_mcap_with_joint_states_poses_and_the_hidden_truth(sim_de
     assert 4.5 <= raw.t[-1] <= 6.5
     truth = read_truth(sim_demos_dir / "truth.csv")
     sim = raw.metadata[SIM_METADATA]
+    validate(sim, "sim_record")  # schemas/sim_record.schema.json
     assert float(sim["true_reward"]) == pytest.approx(truth["demo_00"], abs=1e-6)
     with open(sim_demos_dir / "labels.csv", newline="") as f:
         rows = list(csv.DictReader(f))

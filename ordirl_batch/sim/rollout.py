@@ -23,6 +23,7 @@ import numpy as np
 
 from ordirl_batch import atomic
 from ordirl_batch.io.mcap_writer import write_episode
+from ordirl_batch.schemas import validate
 from ordirl_batch.sim.arm import JOINT_NAMES, Arm
 from ordirl_batch.sim.fold_task import FoldOutcome, FoldTask
 from ordirl_batch.sim.teacher import RATER, Teacher
@@ -76,6 +77,7 @@ def write_rollout(path: Path, ro: Rollout, task: FoldTask, teacher: Teacher, ind
         "task": json.dumps(task.as_dict()),
         "teacher": json.dumps(asdict(teacher)),
     }
+    validate(sim, "sim_record", path)
     t_ns = EPOCH_NS + index * 60_000_000_000 + np.round(ro.t * 1e9).astype(np.int64)
     return write_episode(path, t_ns, ro.q, JOINT_NAMES, poses=ro.poses,
                          metadata={**(metadata or {}), SIM_METADATA: sim})
