@@ -56,7 +56,6 @@ class DemoRunConfig:
         recording: write the Rerun recording at the end (after a final fit).
         quick: a small budget (``QUICK_FIT_OPTIONS``, ``QUICK_UCB``, ``QUICK_GRID``), for smoke
             runs.
-        progress: show progress bars of the stages.
     """
 
     iterations: int = 4
@@ -69,16 +68,20 @@ class DemoRunConfig:
     propose_options: Mapping[str, Any] = field(default_factory=dict)
     recording: bool = True
     quick: bool = False
-    progress: bool = False
 
     def __post_init__(self) -> None:
         if self.iterations < 0:
             raise InputDataError(f"--iterations must be >= 0, got {self.iterations}")
+        if self.seed < 0:
+            raise InputDataError(f"--seed must be >= 0, got {self.seed}")
         object.__setattr__(self, "logs", Path(self.logs))
         for name in (LABELS_FILE, TRUTH_FILE):
             if not (self.logs / name).is_file():
                 raise InputDataError(f"the demonstrations folder has no {name} (make it with "
                                      "`ordirl sim demos`)", self.logs)
+        # Check the stages' options now, not after the first ingest and fit have run.
+        self.fit_config()
+        self.propose_config(1)
 
     @property
     def task(self) -> FoldTask:

@@ -56,3 +56,16 @@ def test_ordirl_demo_one_iteration_end_to_end(tmp_path):
     assert df.height == 25 and df.filter(pl.col("iteration") == 1).height == 5
     assert df["tier"].null_count() == 0
     assert (camp / "ordirl.rrd").is_file()
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--mode", "greedy"], "mode must be one of"),
+    (["--n", "0"], "batch size"),
+    (["--seed", "-1"], "seed must be >= 0"),
+])
+def test_bad_options_are_refused_before_anything_is_written(tmp_path, args, message):
+    camp = tmp_path / "camp"
+    res = CliRunner().invoke(app, ["demo", "--campaign", str(camp), "--iterations", "1", *args])
+    assert res.exit_code == 2 and res.stderr.startswith("error: ") and message in res.stderr
+    assert len(res.stderr.strip().splitlines()) == 1
+    assert not camp.exists()  # refused up front: the same command, corrected, can run

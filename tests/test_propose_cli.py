@@ -145,3 +145,10 @@ def test_help_states_the_lambda_default():
     assert LAMBDA_HELP_DEFAULT == DEFAULT_LAMBDA
     res = run("propose", "--help")
     assert "--lambda" in res.stdout and "--kappa" in res.stdout
+
+
+@pytest.mark.parametrize("command", [["propose"], ["fit"]])
+def test_a_negative_seed_is_one_line_error_before_any_work(tmp_path, command):
+    res = CliRunner().invoke(app, [*command, "--campaign", str(tmp_path / "c"), "--seed", "-1"])
+    assert res.exit_code == 2 and res.stderr.startswith("error: ") and "seed" in res.stderr
+    assert len(res.stderr.strip().splitlines()) == 1

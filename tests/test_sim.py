@@ -193,3 +193,12 @@ def test_demo_config_checks_itself():
         DemoConfig(n=2, n_bad=3)
     with pytest.raises(InputDataError, match="tiers"):
         DemoConfig(teacher=Teacher(n_tiers=5))
+
+
+def test_negative_seeds_are_refused():
+    from ordirl_batch.sim.teacher import Teacher
+
+    with pytest.raises(InputDataError, match="seed must be >= 0"):
+        DemoConfig(n=2, seed=-1)
+    with pytest.raises(InputDataError, match="seed must be >= 0"):
+        Teacher(seed=-3)

@@ -44,7 +44,8 @@ class FitConfig:
         checks = {"latent_dim": self.latent_dim >= 0, "n_restarts": self.n_restarts >= 1,
                   "max_iter": self.max_iter >= 0, "gplvm_max_iter": self.gplvm_max_iter >= 0,
                   "k_folds": self.k_folds == 0 or self.k_folds >= 2,
-                  "min_labels": self.min_labels >= 2, "sigma": self.sigma > 0}
+                  "min_labels": self.min_labels >= 2, "sigma": self.sigma > 0,
+                  "seed": self.seed >= 0}
         for name, ok in checks.items():
             if not ok:
                 raise InputDataError(f"fit option {name} = {getattr(self, name)!r} is out of range")

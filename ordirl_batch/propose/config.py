@@ -60,6 +60,8 @@ class ProposeConfig:
             raise InputDataError(f"lambda must be in (0, 1], got {self.lambda_}")
         if not 1 <= self.n <= 99:
             raise InputDataError(f"n (batch size) must be in 1..99, got {self.n}")
+        if self.seed < 0:
+            raise InputDataError(f"seed must be >= 0, got {self.seed}")
         if not 0 <= self.margin < 1:
             raise InputDataError(f"margin must be in [0, 1), got {self.margin}")
         if self.urdf is not None:

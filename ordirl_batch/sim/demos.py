@@ -44,6 +44,8 @@ class DemoConfig:
     def __post_init__(self) -> None:
         if self.n < 1:
             raise InputDataError(f"--n must be at least 1, got {self.n}")
+        if self.seed < 0:
+            raise InputDataError(f"--seed must be >= 0, got {self.seed}")
         if self.n_bad is None:
             object.__setattr__(self, "n_bad", min(3, self.n // 5))
         if not 0 <= self.n_bad <= self.n:

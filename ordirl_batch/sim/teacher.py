@@ -41,6 +41,8 @@ class Teacher:
             raise InputDataError(f"teacher mode must be one of {MODES}, got {self.mode!r}")
         if self.n_tiers < 2:
             raise InputDataError(f"teacher n_tiers must be at least 2, got {self.n_tiers}")
+        if self.seed < 0:
+            raise InputDataError(f"teacher seed must be >= 0, got {self.seed}")
         if not self.noise_var >= 0:
             raise InputDataError(f"teacher noise_var must be >= 0, got {self.noise_var}")
         if not self.reward_max > self.r_min:
