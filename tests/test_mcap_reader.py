@@ -113,6 +113,22 @@ def test_foxglove_json_joint_states_matched_by_name(tmp_path):
     np.testing.assert_allclose(ep.t, np.arange(6) * 0.01)
 
 
+@pytest.mark.parametrize("stamp", [5, {"sec": "abc"}, {"sec": None}])
+def test_foxglove_json_with_a_malformed_timestamp_is_one_error(tmp_path, stamp):
+    path = tmp_path / "fox.mcap"
+    with open(path, "wb") as f:
+        w = Writer(f)
+        w.start()
+        sid = w.register_schema(FOXGLOVE_JOINT_STATES_SCHEMA, "jsonschema", b"{}")
+        cid = w.register_channel("/joints", "json", sid)
+        for i in range(3):
+            msg = {"timestamp": stamp, "joints": [{"name": "a", "position": float(i)}]}
+            w.add_message(cid, log_time=i, publish_time=i, data=json.dumps(msg).encode())
+        w.finish()
+    with pytest.raises(McapInputError, match=r"message 0 on '/joints': malformed timestamp"):
+        read_episode(path)
+
+
 def test_truncated_file_recovers_the_surviving_chunks(make_episode, tmp_path):
     # ~1.4 MB of CDR before compression: several 1 MiB chunks, so a cut keeps the first ones
     path = make_episode("long", n=12000, still=(50, 50))

@@ -114,9 +114,14 @@ def _json(path: Path, ch: Channel, m: Message, k: int) -> dict:
     return obj
 
 
-def _json_stamp(obj: dict) -> int:
-    ts = obj.get("timestamp") or {}
-    return int(ts.get("sec", 0)) * 1_000_000_000 + int(ts.get("nsec", 0))
+def _json_stamp(path: Path, ch, obj: dict, k: int) -> int:
+    """Nanoseconds of a Foxglove ``timestamp{sec,nsec}`` (0 when absent); malformed -> error."""
+    try:
+        ts = obj.get("timestamp") or {}
+        return int(ts.get("sec", 0)) * 1_000_000_000 + int(ts.get("nsec", 0))
+    except (AttributeError, TypeError, ValueError) as e:
+        raise McapInputError(f"message {k} on {ch.topic!r}: malformed timestamp ({_why(e)})",
+                             path) from None
 
 
 def _decode_json_joints(path: Path, items: list) -> tuple[tuple[str, ...], np.ndarray, np.ndarray]:
@@ -138,7 +143,7 @@ def _decode_json_joints(path: Path, items: list) -> tuple[tuple[str, ...], np.nd
             if not ref or len(set(ref)) != len(ref):
                 raise McapInputError(f"message 0: joint names {list(ref)} empty or repeated", path)
         rows.append(pos if names == list(ref) else _by_name(path, names, ref, pos, k))
-        stamps.append(_json_stamp(obj))
+        stamps.append(_json_stamp(path, ch, obj, k))
         log_times.append(m.log_time)
     return ref, _stamp_or_log_time(stamps, log_times), np.asarray(rows, dtype=np.float64)
 
@@ -156,7 +161,7 @@ def _decode_pose(path: Path, items: list) -> tuple[tuple[str, ...], np.ndarray, 
         except (KeyError, TypeError, ValueError) as e:
             raise McapInputError(f"message {k} on {ch.topic!r}: malformed {FOXGLOVE_POSE_SCHEMA} "
                                  f"({_why(e)})", path) from None
-        stamps.append(_json_stamp(obj))
+        stamps.append(_json_stamp(path, ch, obj, k))
         log_times.append(m.log_time)
     return POSE_CHANNELS, _stamp_or_log_time(stamps, log_times), np.asarray(rows, np.float64)
 
