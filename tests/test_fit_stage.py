@@ -45,12 +45,29 @@ def test_decoder_returns_weights_in_original_units(model_campaign):
     assert meta["gplvm_rmse"] < meta["pca_rmse"]
 
 
-def test_save_and_load_give_identical_predictions(model_campaign):
-    a, b = load_model(model_campaign), load_model(model_campaign)
-    Zs = np.random.default_rng(0).normal(size=(6, 3))
-    for u, v in zip(a.reward.predict(Zs), b.reward.predict(Zs), strict=True):
+def test_loaded_model_predicts_exactly_as_the_fitted_one(sample_campaign):
+    # Fit the stage's two models in memory, independently of the stage, with the same data,
+    # options and seed; the saved-and-loaded model must predict exactly as they do.
+    from ordirl_batch.campaign import Campaign, tier_index
+    from ordirl_batch.model.gplvm import GPLVM
+    from ordirl_batch.model.ordinal_gp import OrdinalGP
+
+    camp = sample_campaign(n=12)
+    cfg = FitConfig(latent_dim=2, **FAST_FIT)
+    fit_campaign(camp, cfg)
+    loaded = load_model(camp)
+    c = Campaign(camp)
+    df = c.read_dataset(c.read_manifest())
+    W = np.asarray(df["weights"].to_numpy(), dtype=np.float64).reshape(df.height, -1)
+    y = np.asarray(tier_index(df))
+    gplvm = GPLVM(2, cfg.seed, cfg.gplvm_max_iter).fit(W)
+    np.testing.assert_array_equal(loaded.Z, gplvm.Z)
+    reward = OrdinalGP(3, cfg.sigma, cfg.seed, n_restarts=cfg.n_restarts,
+                       max_iter=cfg.max_iter).fit(gplvm.Z[y >= 0], y[y >= 0])
+    Zs = np.random.default_rng(0).normal(scale=float(gplvm.Z.std()), size=(6, 2))
+    for u, v in zip(loaded.reward.predict(Zs), reward.predict(Zs), strict=True):
         np.testing.assert_array_equal(u, v)
-    np.testing.assert_array_equal(a.decode(Zs)[0], b.decode(Zs)[0])
+    np.testing.assert_array_equal(loaded.decode(Zs)[0], gplvm.decode(Zs)[0])
 
 
 def test_fit_is_deterministic_and_matches_what_was_saved(sample_campaign):

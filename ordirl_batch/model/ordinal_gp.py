@@ -4,8 +4,10 @@ Up to ``max_full`` labels the inducing inputs are the training inputs (GPflow's 
 paper used [17], fitted in Opper and Archambeau's form); above, ``n_inducing`` learned inducing
 inputs (SVGP) keep the cost linear in the data. Kernel: Matern 3/2 with ARD lengthscales
 initialised at a tenth of each input dimension's span (Sec. IV). Prior mean: the middle tier
-``(C - 1)/2``, so that neither end tier is the default. Hyperparameters and variational
-parameters are fitted jointly by L-BFGS-B from several seeded starts, with log-normal priors and
+``(C - 1)/2``, so that neither end tier is the default. Full VGP: L-BFGS-B over the
+hyperparameters on the profiled ELBO (the variational part solved inside each evaluation by
+natural-gradient CVI steps, then polished); sparse SVGP: hyperparameters and variational
+parameters jointly by L-BFGS-B. Both from several seeded starts, with log-normal priors and
 bounds on the output scale and lengthscales (the overshoot outside the end tiers is the main
 error in small data, ``../shared/DESIGN.md``).
 """
@@ -116,7 +118,8 @@ class OrdinalGP:
             starts = FT.starts_for(pb.span, pb.s0, self.n_restarts, rng)
         sparse = n > self.max_full
         if not sparse and self.fixed is not None:
-            alpha, lam = FT.solve_full(pb, torch.as_tensor(ls), torch.tensor(s),
+            alpha, lam = FT.solve_full(pb, torch.as_tensor(ls, dtype=F64),
+                                       torch.tensor(s, dtype=F64),
                                        max_iter=self.max_iter)
             self._set_state(pb, "oa", alpha, lam, X, ls, s)
             return self
