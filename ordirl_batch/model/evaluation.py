@@ -30,9 +30,10 @@ def kfold_scores(model: OrdinalGP, X: np.ndarray, y: np.ndarray, k: int,
         train = np.setdiff1d(np.arange(n), test)
         if len(np.unique(y[train])) < 2:
             continue
-        gp = OrdinalGP(model.n_classes, seed=model.seed, hyperparameters=model.hyperparameters,
-                       max_iter=model.max_iter, max_full=model.max_full,
-                       n_inducing=model.n_inducing).fit(X[train], y[train])
+        # The same model with its hyperparameters held (all its other options kept too).
+        gp = OrdinalGP(model.n_classes, model.sigma, model.seed,
+                       hyperparameters=model.hyperparameters,
+                       **model._options()).fit(X[train], y[train])
         hits.append(gp.predict_proba(X[test]).argmax(1) == y[test])
         logp.append(gp.log_predictive(X[test], y[test]))
     if hits:
