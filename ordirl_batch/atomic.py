@@ -60,11 +60,13 @@ def write_with(path: str | Path, writer: Callable[[Path], None]) -> None:
 
 
 @contextlib.contextmanager
-def atomic_dir(path: str | Path) -> Iterator[Path]:
-    """Yield a temp folder beside ``path``; on success rename it to ``path`` (which must not exist).
+def atomic_dir(path: str | Path, replace: bool = True) -> Iterator[Path]:
+    """Yield a temp folder beside ``path``; on success rename it to ``path``.
 
     Used for whole outputs such as ``model/`` or ``proposals/iter_XXX/``: readers see either the
-    old folder or the complete new one.
+    old folder or the complete new one. With ``replace=False`` an existing ``path`` is never
+    replaced: :class:`FileExistsError` if it exists when the folder is complete (the rename
+    itself fails on a non-empty folder that appears in between).
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -72,7 +74,11 @@ def atomic_dir(path: str | Path) -> Iterator[Path]:
     try:
         yield tmp
         os.chmod(tmp, 0o777 & ~_umask())  # mkdtemp creates 0700
-        if path.exists():
+        if not replace:
+            if path.exists():
+                raise FileExistsError(f"{path} exists; not replaced")
+            os.rename(tmp, path)  # ENOTEMPTY if a folder with content appeared meanwhile
+        elif path.exists():
             old = path.with_name(f".{path.name}.old")
             if old.exists():
                 shutil.rmtree(old)

@@ -44,3 +44,13 @@ def test_atomic_dir_swaps_a_whole_folder_or_nothing(tmp_path):
         (d / "g").write_text("3")
     assert sorted(p.name for p in target.iterdir()) == ["g"]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["model"]
+
+
+def test_atomic_dir_without_replace_never_replaces_an_existing_folder(tmp_path):
+    target = tmp_path / "iter_001"
+    with pytest.raises(FileExistsError), atomic.atomic_dir(target, replace=False) as d:
+        (d / "mine").write_text("new")
+        target.mkdir()  # appears while we write: another process's batch
+        (target / "theirs").write_text("old")
+    assert [p.name for p in target.iterdir()] == ["theirs"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["iter_001"]  # temp folder removed

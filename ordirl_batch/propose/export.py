@@ -93,14 +93,18 @@ def write_iteration(campaign: Campaign, manifest: Manifest, iteration: int,
     if target.exists():
         raise CampaignError("proposal folder already exists; it is never overwritten", target)
     validate(batch_manifest, "proposals", target / MANIFEST_FILE)
-    with atomic.atomic_dir(target) as tmp:
-        for i, rec in enumerate(records):
-            _write_mcap(tmp / f"{rec.episode_id}.mcap", t_ns, Y[i], manifest, rec)
-        atomic.write_json(tmp / MANIFEST_FILE, batch_manifest)
-        atomic.write_text(tmp / LABELS_TEMPLATE_FILE,
-                          labels_template([r.episode_id for r in records]))
-        if model_dir is not None:
-            shutil.copytree(model_dir, tmp / MODEL_DIR)
-        if target.exists():  # appeared while we wrote: do not replace it
-            raise CampaignError("proposal folder appeared while writing; not overwritten", target)
+    try:
+        with atomic.atomic_dir(target, replace=False) as tmp:
+            for i, rec in enumerate(records):
+                _write_mcap(tmp / f"{rec.episode_id}.mcap", t_ns, Y[i], manifest, rec)
+            atomic.write_json(tmp / MANIFEST_FILE, batch_manifest)
+            atomic.write_text(tmp / LABELS_TEMPLATE_FILE,
+                              labels_template([r.episode_id for r in records]))
+            if model_dir is not None:
+                shutil.copytree(model_dir, tmp / MODEL_DIR)
+    except OSError as e:  # the folder appeared while we wrote (another propose): keep it
+        if target.exists():
+            raise CampaignError("proposal folder appeared while writing; not overwritten",
+                                target) from None
+        raise CampaignError(f"cannot write the proposal folder ({e})", target) from None
     return target
