@@ -202,3 +202,14 @@ def test_negative_seeds_are_refused():
         DemoConfig(n=2, seed=-1)
     with pytest.raises(InputDataError, match="seed must be >= 0"):
         Teacher(seed=-3)
+
+
+def test_sim_demos_refuses_a_folder_that_has_labels(tmp_path):
+    from ordirl_batch.errors import CampaignError
+
+    out = tmp_path / "demos"
+    out.mkdir()
+    (out / "labels.csv").write_text("episode_id,tier\nmine,2\n")
+    with pytest.raises(CampaignError, match="labels.csv exists already"):
+        make_demos(DemoConfig(n=1, seed=0), out)
+    assert [p.name for p in out.iterdir()] == ["labels.csv"]

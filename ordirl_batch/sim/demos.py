@@ -17,10 +17,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ordirl_batch.errors import InputDataError
+from ordirl_batch.errors import CampaignError, InputDataError
 from ordirl_batch.sim.arm import TABLE_TOP_Z, Arm, down_quaternion
 from ordirl_batch.sim.fold_task import FoldTask
-from ordirl_batch.sim.rollout import Rollout, rollout, write_rollout, write_tables
+from ordirl_batch.sim.rollout import LABELS_FILE, Rollout, rollout, write_rollout, write_tables
 from ordirl_batch.sim.teacher import Teacher
 
 BAD_KINDS = ("drag", "short", "over")
@@ -103,6 +103,8 @@ def make_demos(cfg: DemoConfig, out_dir: str | Path,
                on_episode: Callable[[Rollout], None] | None = None) -> list[Rollout]:
     """Record ``cfg.n`` demonstrations ``demo_00.mcap ...`` plus labels.csv and truth.csv."""
     out = Path(out_dir)
+    if (out / LABELS_FILE).exists():  # never write over someone's demonstrations
+        raise CampaignError(f"{LABELS_FILE} exists already; choose a new --out", out)
     rng = np.random.default_rng(cfg.seed)
     bad = set(rng.choice(cfg.n, size=cfg.n_bad, replace=False).tolist())
     kinds = {i: BAD_KINDS[k % len(BAD_KINDS)] for k, i in enumerate(sorted(bad))}
