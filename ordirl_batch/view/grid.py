@@ -16,6 +16,7 @@ from itertools import combinations
 
 import numpy as np
 
+from ordirl_batch.acquisition.box import SearchBox
 from ordirl_batch.errors import InputDataError
 
 DEFAULT_GRID_SIZE = 48
@@ -26,16 +27,11 @@ MAX_SLICE_DIMS = 3
 def latent_box(Z: np.ndarray, pad: float = DEFAULT_PAD) -> tuple[np.ndarray, np.ndarray]:
     """Bounding box of ``Z (N, q)`` widened by ``pad * span`` per side; ``(lo (q,), hi (q,))``.
 
-    A dimension where all points coincide gets a span of 1.
+    A dimension where all points coincide gets a span of 1 (the acquisition's search box, with
+    the view's wider padding).
     """
-    Z = np.asarray(Z, dtype=np.float64)
-    if Z.ndim != 2 or Z.shape[0] == 0 or not np.all(np.isfinite(Z)):
-        raise InputDataError(f"latent points must be a finite (N, q) array, got shape {Z.shape}")
-    lo, hi = Z.min(axis=0), Z.max(axis=0)
-    span = np.where(hi - lo > 1e-12, hi - lo, 1.0)
-    mid = (lo + hi) / 2
-    lo = np.where(hi - lo > 1e-12, lo, mid - 0.5)
-    return lo - pad * span, lo + span + pad * span
+    box = SearchBox.from_points(Z, pad)
+    return box.lower, box.upper
 
 
 def slice_dims(q: int, lengthscales: np.ndarray | None = None) -> tuple[int, ...]:

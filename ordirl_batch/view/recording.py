@@ -9,7 +9,6 @@ when complete: it is written to a temp file beside the target and moved over it.
 
 from __future__ import annotations
 
-import os
 import shutil
 import subprocess
 import sys
@@ -161,12 +160,6 @@ def _reward_part(model, grid_size: int) -> tuple[list, tuple[int, ...], np.ndarr
     return values, dims, mean_at_Z, anchor
 
 
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
-
-
 def _recording_id(data: ViewData) -> str:
     """Same campaign state, same recording id (the viewer then replaces, not duplicates, it)."""
     h = data.model.model_hash if data.model is not None else ""
@@ -266,7 +259,6 @@ def build_recording(campaign_dir: str | Path, out_path: str | Path | None = None
             rec.flush()
         finally:
             rec.disconnect()
-        tmp.chmod(0o666 & ~_umask())  # a temp file is private (0600); a recording is not
 
     atomic.write_with(out, _write)
     return report
