@@ -11,7 +11,7 @@ import pytest
 
 from ordirl_batch.campaign import Campaign, Manifest
 from ordirl_batch.constants import JOINT_STATE_SCHEMA, PROPOSAL_METADATA
-from ordirl_batch.errors import CampaignError, InputDataError, McapInputError
+from ordirl_batch.errors import CampaignError, InputDataError, McapInputError, OrdirlError
 from ordirl_batch.io.mcap_reader import read_episode
 from ordirl_batch.propose.decode import Timing
 from ordirl_batch.propose.export import next_iteration, write_iteration
@@ -131,7 +131,7 @@ def test_bad_batch_manifest_writes_nothing(campaign):
     camp, manifest = campaign
     recs = [record(0)]
     bad = batch_manifest(1, recs) | {"mode": "greedy"}
-    with pytest.raises(Exception, match="mode"):
+    with pytest.raises(OrdirlError, match="mode"):
         write_iteration(camp, manifest, 1, Timing(100.0, 0.1).t_ns(),
                         np.zeros((1, 11, 2)), recs, bad)
     assert not (camp.root / "proposals" / "iter_001").exists()

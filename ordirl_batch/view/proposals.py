@@ -3,10 +3,11 @@
 At step ``k`` of the ``iteration`` timeline: batch ``k``'s latent points drawn in the saved model's
 latent space (see :func:`saved_space_points`), their ``mu``, ``sigma``, ``kappa`` and ``UCB``
 (Eq. 4) and manifest ``z`` (flattened, ``(P * q,)``) and a table. The acquisition surface
-``UCB(z) = mu(z) + kappa(z) sigma(z)`` of the batch's first pick is drawn only when the batch was
-proposed by the saved model (same model hash) *and* the surface evaluated at the first pick
-reproduces the manifest's ``ucb`` of that pick; any other batch gets a note saying why its surface
-is absent, so nothing disagrees with the saved model.
+``UCB(z) = mu(z) + kappa(z) sigma(z)`` of the batch's first pick is drawn from the model that
+proposed it (the saved one when the hashes agree, else the copy kept in ``iter_XXX/model``), in
+that model's latent space, and only when it reproduces the manifest's ``ucb`` at the first pick;
+any other batch gets a note saying why its surface is absent, so nothing disagrees with the
+records.
 Rows are also stamped ``phase = 0``: on the ``phase`` timeline the last batch shows.
 
 Entities:
