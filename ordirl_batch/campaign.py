@@ -59,6 +59,9 @@ class Manifest:
         align: ``"phase"`` or ``"dtw"``.
         iteration: number of the last proposal batch written (0 before any).
         versions: package name -> version.
+        dtw_reference: ProMP weights ``(d * B,)`` of the trajectory every demo is warped onto
+            (``--align dtw``), fixed at the first ingest so that later ingests align the same
+            way; ``None`` for phase alignment.
     """
 
     tiers: tuple[str, ...]
@@ -71,8 +74,11 @@ class Manifest:
     iteration: int = 0
     versions: Mapping[str, str] = field(default_factory=package_versions)
     format_version: int = FORMAT_VERSION
+    dtw_reference: tuple[float, ...] | None = None
 
     def __post_init__(self) -> None:
+        if self.dtw_reference is not None:
+            object.__setattr__(self, "dtw_reference", tuple(float(v) for v in self.dtw_reference))
         object.__setattr__(self, "tiers", tuple(self.tiers))
         object.__setattr__(self, "channels", tuple(self.channels))
         object.__setattr__(self, "versions", dict(self.versions))
@@ -102,6 +108,7 @@ class Manifest:
             "align": self.align,
             "iteration": self.iteration,
             "versions": dict(self.versions),
+            **({} if self.dtw_reference is None else {"dtw_reference": list(self.dtw_reference)}),
         }
 
     @classmethod
@@ -110,7 +117,7 @@ class Manifest:
             validate(obj, "manifest", source)
         except OrdirlError as e:
             raise CampaignError(str(e)) from None
-        return cls(**{f.name: obj[f.name] for f in dataclasses.fields(cls)})
+        return cls(**{f.name: obj[f.name] for f in dataclasses.fields(cls) if f.name in obj})
 
 
 def dataset_columns() -> tuple[str, ...]:

@@ -159,3 +159,18 @@ def test_dtw_brings_a_time_warped_copy_closer_and_append_keeps_old_rows(make_epi
     ingest([c], None, tmp_path / "dtw", IngestConfig(**FAST))
     after = Campaign(tmp_path / "dtw").read_dataset()
     assert after.head(2).equals(before) and after.height == 3
+
+
+def test_dtw_rows_do_not_depend_on_how_the_files_are_batched(make_logs, tmp_path):
+    logs = make_logs(n=4)
+    files = sorted(logs.glob("*.mcap"))
+    together, split = tmp_path / "together", tmp_path / "split"
+    cfg = IngestConfig(align="dtw", **FAST)
+    ingest(files, None, together, cfg)
+    ingest(files[:1], None, split, cfg)
+    ingest(files[1:], None, split, IngestConfig(**FAST))
+    a, b = Campaign(together), Campaign(split)
+    assert a.read_manifest().dtw_reference == b.read_manifest().dtw_reference is not None
+    Wa = np.stack(a.read_dataset()["weights"].to_numpy())
+    Wb = np.stack(b.read_dataset()["weights"].to_numpy())
+    np.testing.assert_array_equal(Wa, Wb)

@@ -106,9 +106,9 @@ def _new_rows(eps: list[EpisodeData], labels: list[Label | None], manifest: Mani
     """Align (DTW if asked) and fit all new episodes in one solve; one row each."""
     Y = np.stack([ep.aligned for ep in eps])  # (N, n_phase, d)
     if manifest.align == "dtw":
-        ref = Y[0] if reference is None else reference
-        scale = Y.reshape(-1, Y.shape[2]).std(axis=0)
-        Y = np.stack([dtw_align(y, ref, window=config.dtw_window, scale=scale) for y in Y])
+        # The campaign's fixed reference and its own scale: the same file warps the same way
+        # whichever batch it arrives in.
+        Y = np.stack([dtw_align(y, reference, window=config.dtw_window) for y in Y])
     W = promp.fit_weights(Y, manifest.n_basis, ridge=config.ridge)  # Eq. (9), (N, d * B)
     rmse = promp.reconstruction_rmse(Y, W, manifest.n_basis)
     return pl.DataFrame({
@@ -212,9 +212,13 @@ def ingest(paths: Sequence[str | Path], labels: str | Path | None, campaign_dir:
     base, changes = _update_labels(base, table)
     if eps:
         reference = None
-        if old is not None and old.height:
-            w0 = old["weights"][0].to_numpy()
-            reference = promp.trajectory(w0, n_basis, manifest.n_dofs, n_steps=n_phase)[0]
+        if manifest.align == "dtw":
+            if manifest.dtw_reference is None:  # the first DTW ingest fixes the reference
+                w0 = (old["weights"][0].to_numpy() if old is not None and old.height else
+                      promp.fit_weights(eps[0].aligned[None], n_basis, ridge=config.ridge)[0])
+                manifest = manifest.replace(dtw_reference=tuple(w0))
+            reference = promp.trajectory(np.asarray(manifest.dtw_reference), n_basis,
+                                         manifest.n_dofs, n_steps=n_phase)[0]
         df = pl.concat([base, _new_rows(eps, ep_labels, manifest, reference, config)])
     else:
         df = base
