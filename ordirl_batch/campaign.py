@@ -10,6 +10,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import json
+import re
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from importlib.metadata import PackageNotFoundError, version
@@ -42,6 +43,9 @@ def package_versions() -> dict[str, str]:
         except PackageNotFoundError:
             out[name] = "unknown"
     return out
+
+
+_ITER_RE = re.compile(r"^iter_(\d{3,})$")  # iter_001 ... iter_999, iter_1000 ...
 
 
 @dataclass(frozen=True)
@@ -196,6 +200,14 @@ class Campaign:
     def iteration_dir(self, iteration: int) -> Path:
         """``proposals/iter_XXX`` for a proposal batch."""
         return self.proposals_dir / f"iter_{int(iteration):03d}"
+
+    def iteration_dirs(self) -> list[tuple[int, Path]]:
+        """``(k, proposals/iter_XXX)`` for every proposal batch folder present, by ``k``."""
+        if not self.proposals_dir.is_dir():
+            return []
+        found = [(int(m.group(1)), p) for p in self.proposals_dir.iterdir()
+                 if p.is_dir() and (m := _ITER_RE.match(p.name))]
+        return sorted(found)
 
     def exists(self) -> bool:
         return self.manifest_path.is_file()

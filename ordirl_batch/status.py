@@ -3,8 +3,6 @@ of each iteration's labelled episodes; iteration 0 is the demonstrations)."""
 
 from __future__ import annotations
 
-import json
-import re
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -13,6 +11,8 @@ import numpy as np
 
 from ordirl_batch.campaign import Campaign, tier_index
 from ordirl_batch.constants import MANIFEST_FILE
+from ordirl_batch.errors import CampaignError
+from ordirl_batch.schemas import read_json
 
 
 @dataclass(frozen=True)
@@ -57,9 +57,6 @@ class StatusReport:
         return out
 
 
-_ITER_RE = re.compile(r"^iter_(\d{3,})$")
-
-
 def table_ii(tiers: np.ndarray) -> tuple[float | None, float | None]:
     """Mean and population std of tier indices ``(n,)``; ``(None, None)`` when empty."""
     if tiers.size == 0:
@@ -89,19 +86,14 @@ def campaign_status(campaign_dir: str | Path) -> StatusReport:
     batches = []
     ids = df["episode_id"].to_list()
     labelled_ids = {e for e, k in zip(ids, idx.tolist(), strict=True) if k >= 0}
-    if campaign.proposals_dir.is_dir():
-        for folder in sorted(campaign.proposals_dir.iterdir()):
-            m = _ITER_RE.match(folder.name)
-            if not (m and (folder / MANIFEST_FILE).is_file()):
-                continue
-            try:
-                entries = json.loads((folder / MANIFEST_FILE).read_text())["proposals"]
-                pids = [str(e["episode_id"]) for e in entries]
-            except (OSError, ValueError, KeyError, TypeError):
-                continue
-            batches.append(BatchStatus(int(m.group(1)), len(pids),
-                                       sum(p in set(ids) for p in pids),
-                                       sum(p in labelled_ids for p in pids)))
+    known = set(ids)
+    for k, folder in campaign.iteration_dirs():
+        if not (folder / MANIFEST_FILE).is_file():
+            continue
+        obj = read_json(folder / MANIFEST_FILE, "proposal manifest", "proposals", CampaignError)
+        pids = [str(e["episode_id"]) for e in obj["proposals"]]
+        batches.append(BatchStatus(k, len(pids), sum(p in known for p in pids),
+                                   sum(p in labelled_ids for p in pids)))
     return StatusReport(
         campaign=str(campaign.root), tiers=tuple(names), manifest_iteration=manifest.iteration,
         n_episodes=df.height, n_labelled=int(np.sum(idx >= 0)),

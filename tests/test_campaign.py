@@ -79,3 +79,13 @@ def test_unwritable_campaign_is_one_campaign_error(tmp_path):
     m = _manifest()
     with pytest.raises(CampaignError, match="cannot write the campaign"):
         Campaign(tmp_path / "file").write(m, _rows(m))
+
+
+def test_iteration_dirs_are_numbered_folders_in_numeric_order(tmp_path):
+    camp = Campaign(tmp_path / "c")
+    assert camp.iteration_dirs() == []
+    for name in ("iter_002", "iter_1000", "iter_010", "iter_01", "notes", "iter_003.tmp"):
+        (camp.proposals_dir / name).mkdir(parents=True)
+    (camp.proposals_dir / "iter_004").write_text("a file, not a batch")
+    assert [(k, p.name) for k, p in camp.iteration_dirs()] == [
+        (2, "iter_002"), (10, "iter_010"), (1000, "iter_1000")]

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import csv
 import io
-import re
 import shutil
 from collections.abc import Sequence
 from pathlib import Path
@@ -28,7 +27,6 @@ from ordirl_batch.io.mcap_writer import write_episode
 from ordirl_batch.propose.record import ProposalRecord
 from ordirl_batch.schemas import validate
 
-_ITER_RE = re.compile(r"^iter_(\d{3,})$")
 # A pose campaign's proposals also carry the channels as a JointState on this side topic (the
 # MCAP writer always writes one); ingest reads the manifest's topic.
 POSE_SIDE_TOPIC = "/ordirl/pose_channels"
@@ -36,13 +34,7 @@ POSE_SIDE_TOPIC = "/ordirl/pose_channels"
 
 def next_iteration(campaign: Campaign, manifest: Manifest) -> int:
     """One past both ``manifest.iteration`` and every ``proposals/iter_XXX`` folder present."""
-    last = manifest.iteration
-    if campaign.proposals_dir.is_dir():
-        for p in campaign.proposals_dir.iterdir():
-            m = _ITER_RE.match(p.name)
-            if m and p.is_dir():
-                last = max(last, int(m.group(1)))
-    return last + 1
+    return max([manifest.iteration, *(k for k, _ in campaign.iteration_dirs())]) + 1
 
 
 def labels_template(episode_ids: Sequence[str]) -> str:

@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from ordirl_batch.campaign import Campaign, Manifest, tier_index
-from ordirl_batch.constants import MODEL_DIR
+from ordirl_batch.constants import MANIFEST_FILE, MODEL_DIR
 from ordirl_batch.errors import CampaignError
 from ordirl_batch.schemas import read_json
 
@@ -143,7 +143,7 @@ def _tier_number(value: str, tiers: list[str]) -> int:
 
 def read_batch(folder: Path) -> ProposalBatch:
     """Read ``proposals/iter_XXX/manifest.json`` (checked against its schema) as arrays."""
-    path = folder / "manifest.json"
+    path = folder / MANIFEST_FILE
     obj = read_json(path, "proposal manifest", "proposals", CampaignError)
     entries = sorted(obj["proposals"], key=lambda e: e["index"])
     q = {len(e["z"]) for e in entries}
@@ -196,10 +196,7 @@ def load_view_data(campaign_dir: str | Path) -> ViewData:
             if late:
                 notes.append(f"{late} episode(s) ingested after the last fit are not in the "
                              f"latent space (run `ordirl fit`)")
-    batches = []
-    if campaign.proposals_dir.is_dir():
-        for folder in sorted(campaign.proposals_dir.glob("iter_[0-9][0-9][0-9]")):
-            if folder.is_dir() and (folder / "manifest.json").is_file():
-                batches.append(read_batch(folder))
+    batches = [read_batch(folder) for _, folder in campaign.iteration_dirs()
+               if (folder / MANIFEST_FILE).is_file()]
     return ViewData(campaign.root, manifest, episodes, model, tuple(batches), rows,
                     tuple(notes))
