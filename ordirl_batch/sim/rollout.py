@@ -56,8 +56,7 @@ def rollout(arm: Arm, episode_id: str, t: np.ndarray, q_cmd: np.ndarray, task: F
     """Play ``q_cmd (T, 7)`` at times ``t (T,)`` on ``arm``, grade the fold it produced."""
     t_rec, q_rec, poses = arm.play(t, q_cmd)
     outcome = task.outcome(poses)
-    perceived = teacher.noisy_reward(outcome.true_reward, episode_id)
-    tier = int(teacher.tiers(np.array([perceived]))[0])
+    perceived, tier = teacher.grade(outcome.true_reward, episode_id)
     return Rollout(episode_id, t_rec, q_rec, poses, outcome, perceived, tier)
 
 

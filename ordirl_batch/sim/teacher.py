@@ -67,6 +67,11 @@ class Teacher:
         rng = np.random.default_rng([self.seed, zlib.crc32(episode_id.encode())])
         return float(reward + np.sqrt(self.noise_var) * rng.standard_normal())
 
+    def grade(self, reward: float, episode_id: str) -> tuple[float, int]:
+        """``(perceived reward, tier)`` the teacher gives one episode."""
+        perceived = self.noisy_reward(reward, episode_id)
+        return perceived, int(self.tiers(np.array([perceived]))[0])
+
     def label(self, reward: float, episode_id: str) -> int:
         """The tier the teacher gives one episode."""
-        return int(self.tiers(np.array([self.noisy_reward(reward, episode_id)]))[0])
+        return self.grade(reward, episode_id)[1]
