@@ -1,6 +1,7 @@
 import numpy as np
 import pytest
 
+from ordirl_batch.errors import InputDataError
 from ordirl_batch.tasks.projectile import ProjectileTask
 from ordirl_batch.tasks.tiers import reward_on_tier_scale, tiers_from_reward
 
@@ -28,7 +29,7 @@ def test_eq10_tiers_and_tier_scale_agree():
 def test_noisy_tiers_need_a_generator_and_are_seeded():
     task = ProjectileTask()
     x = np.linspace(0, np.pi / 2, 50)
-    with pytest.raises(ValueError):
+    with pytest.raises(InputDataError, match="Generator"):
         task.tiers(x, noise_var=0.25)
     t1 = task.tiers(x, 0.25, np.random.default_rng(3))
     t2 = task.tiers(x, 0.25, np.random.default_rng(3))

@@ -12,7 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ordirl_batch.tasks.tiers import reward_on_tier_scale, tiers_from_reward
+from ordirl_batch.errors import InputDataError
+from ordirl_batch.tasks.tiers import noisy_tiers, reward_on_tier_scale
 
 G = 9.81
 
@@ -29,10 +30,10 @@ class ProjectileTask:
 
     def __post_init__(self) -> None:
         if not 0.0 < self.alpha < np.pi / 4:
-            raise ValueError(
+            raise InputDataError(
                 f"alpha must be in (0, pi/4) for two distinct optima, got {self.alpha}")
         if self.n_tiers < 2:
-            raise ValueError(f"n_tiers must be at least 2, got {self.n_tiers}")
+            raise InputDataError(f"n_tiers must be at least 2, got {self.n_tiers}")
 
     @property
     def target(self) -> float:
@@ -63,13 +64,7 @@ class ProjectileTask:
               rng: np.random.Generator | None = None) -> np.ndarray:
         """Eq. (10) tiers, shape ``(n,)``; optional Gaussian noise of variance ``noise_var`` is
         added to the reward on the tier scale before the tiers are taken (Sec. IV-D)."""
-        r = self.reward(x)
-        if noise_var > 0:
-            if rng is None:
-                raise ValueError("noise needs a numpy Generator (rng)")
-            span = (self.r_max - self.r_min) / self.n_tiers
-            r = r + rng.normal(0.0, np.sqrt(noise_var), size=r.shape) * span
-        return tiers_from_reward(r, self.r_min, self.r_max, self.n_tiers)
+        return noisy_tiers(self.reward(x), self.r_min, self.r_max, self.n_tiers, noise_var, rng)
 
     def reward_tier_scale(self, x: np.ndarray) -> np.ndarray:
         """The true reward in the ordinal GP's units (see :func:`reward_on_tier_scale`)."""

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ordirl_batch.errors import InputDataError
-from ordirl_batch.tasks.tiers import reward_on_tier_scale, tiers_from_reward
+from ordirl_batch.tasks.tiers import noisy_tiers, reward_on_tier_scale
 
 
 def _bump(s: np.ndarray, centre: float, width: float) -> np.ndarray:
@@ -107,13 +107,7 @@ class ViaPointTask:
     def tiers(self, Y: np.ndarray, noise_var: float = 0.0,
               rng: np.random.Generator | None = None) -> np.ndarray:
         """Eq. (10) tiers, shape ``(n,)``; optional noise of variance ``noise_var`` (tier units)."""
-        r = self.reward(Y)
-        if noise_var > 0:
-            if rng is None:
-                raise InputDataError("ViaPointTask.tiers: noise needs a numpy Generator (rng)")
-            span = (self.r_max - self.r_min) / self.n_tiers
-            r = r + rng.normal(0.0, np.sqrt(noise_var), size=r.shape) * span
-        return tiers_from_reward(r, self.r_min, self.r_max, self.n_tiers)
+        return noisy_tiers(self.reward(Y), self.r_min, self.r_max, self.n_tiers, noise_var, rng)
 
     def reward_tier_scale(self, Y: np.ndarray) -> np.ndarray:
         """The true reward in the ordinal GP's units (tier ``k`` spans ``[k - 0.5, k + 0.5)``)."""
