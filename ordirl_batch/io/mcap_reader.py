@@ -26,7 +26,7 @@ from ordirl_batch.constants import (
     JOINT_STATE_SCHEMA,
 )
 from ordirl_batch.errors import McapInputError
-from ordirl_batch.io.mcap_decode import continuous_quaternions, decode_messages
+from ordirl_batch.io.mcap_decode import _why, continuous_quaternions, decode_messages
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 JOINT_SCHEMAS = (JOINT_STATE_SCHEMA, FOXGLOVE_JOINT_STATES_SCHEMA)  # the preferred kind
@@ -154,10 +154,6 @@ def _read_bytes(path: Path) -> bytes:
     if not data.startswith(MCAP_MAGIC):
         raise McapInputError("not an MCAP file (bad magic bytes)", path)
     return data
-
-
-def _why(e: BaseException) -> str:
-    return f"{type(e).__name__}: {e}" if str(e) else type(e).__name__
 
 
 def _topics_from_summary(summary: Any) -> list[TopicInfo]:

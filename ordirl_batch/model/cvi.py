@@ -18,12 +18,7 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
-from ordirl_batch.model.likelihood import OrdinalLikelihood
-
-
-class _Gauss:
-    def __init__(self, mean: Tensor, variance: Tensor) -> None:
-        self.mean, self.variance = mean, variance
+from ordirl_batch.model.likelihood import Gauss, OrdinalLikelihood
 
 
 def site_posterior(K: Tensor, g: Tensor, Lam: Tensor) -> tuple[Tensor, Tensor, Tensor, Tensor]:
@@ -51,7 +46,7 @@ def _ell_and_grads(lik: OrdinalLikelihood, y: Tensor, c: float, m: Tensor,
     with torch.enable_grad():
         m = m.detach().requires_grad_(True)
         v = v.detach().requires_grad_(True)
-        ell = lik.expected_log_prob(y, _Gauss(m + c, v)).sum()
+        ell = lik.expected_log_prob(y, Gauss(m + c, v)).sum()
         gm, gv = torch.autograd.grad(ell, (m, v))
     return float(ell.detach()), gm, gv
 

@@ -18,19 +18,11 @@ from torch import Tensor
 from ordirl_batch.model import cvi as CVI
 from ordirl_batch.model import variational as V
 from ordirl_batch.model.kernel import matern32
-from ordirl_batch.model.likelihood import OrdinalLikelihood
+from ordirl_batch.model.likelihood import Gauss, OrdinalLikelihood
 from ordirl_batch.model.optim import lbfgsb
 from ordirl_batch.model.params import Packing, hyper_bounds, hyper_log_prior
 
 F64 = torch.float64
-
-
-@dataclass
-class Gauss:
-    """A diagonal Gaussian with ``.mean`` and ``.variance`` (what the quadrature reads)."""
-
-    mean: Tensor
-    variance: Tensor
 
 
 @dataclass

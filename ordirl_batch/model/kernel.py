@@ -27,7 +27,4 @@ def matern32(X1: Tensor, X2: Tensor, lengthscale: Tensor, outputscale: Tensor | 
     return outputscale * (1.0 + _SQRT3 * r) * torch.exp(-_SQRT3 * r)
 
 
-def matern32_diag(X: Tensor, outputscale: Tensor | float) -> Tensor:
-    """The prior variance ``k(x, x) = s`` at each row of ``X``, shape ``(n,)``."""
-    s = torch.as_tensor(outputscale, dtype=X.dtype)
-    return s.expand(X.shape[0]).clone()
+

@@ -14,6 +14,7 @@ Work in float64.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -61,6 +62,15 @@ class _GaussHermite64(GaussHermiteQuadrature1D):
             torch.as_tensor(locations, dtype=torch.float64),
             torch.as_tensor(weights, dtype=torch.float64),
         )
+
+
+@dataclass
+class Gauss:
+    """A diagonal Gaussian with ``.mean`` and ``.variance``: what ``expected_log_prob``'s
+    quadrature reads from a latent ``q(f)``, without building a gpytorch distribution."""
+
+    mean: Tensor
+    variance: Tensor
 
 
 class OrdinalLikelihood(_OneDimensionalLikelihood):

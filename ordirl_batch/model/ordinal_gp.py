@@ -27,7 +27,7 @@ from ordirl_batch.model import cvi as CVI
 from ordirl_batch.model import fitting as FT
 from ordirl_batch.model import variational as V
 from ordirl_batch.model.data import check_hyperparameters, check_X, check_xy
-from ordirl_batch.model.likelihood import OrdinalLikelihood
+from ordirl_batch.model.likelihood import Gauss, OrdinalLikelihood
 from ordirl_batch.model.optim import single_thread
 from ordirl_batch.model.params import Packing
 
@@ -241,7 +241,7 @@ class OrdinalGP:
         mean, var = self.predict(X)
         with torch.no_grad():
             lp = self.likelihood.log_marginal(
-                torch.as_tensor(y), FT.Gauss(torch.as_tensor(mean), torch.as_tensor(var))
+                torch.as_tensor(y), Gauss(torch.as_tensor(mean), torch.as_tensor(var))
             )
         return lp.numpy()
 
