@@ -142,6 +142,9 @@ def reconstruction_rmse(
     if Y.ndim == 2:
         Y = Y[None]
     N, T, d = Y.shape
+    W = np.atleast_2d(np.asarray(W, dtype=np.float64))
+    if W.shape[0] != N:
+        raise InputDataError(f"weights for {W.shape[0]} demos, trajectories for {N}")
     s = phase_grid(T) if phase is None else phase
     Y_hat = trajectory(W, n_basis, d, phase=s)
     return np.sqrt(np.mean((Y_hat - Y) ** 2, axis=(1, 2)))

@@ -61,10 +61,15 @@ def test_log_probs_and_gradients_finite_at_extreme_f(k):
     assert np.all(lp_np[below | above] < -500)
     assert np.all(g_np[below] > 0) and np.all(g_np[above] < 0)
     inside = (f_np > lo) & (f_np < hi)
-    np.testing.assert_allclose(lp_np[inside], 0.0, atol=1e-12)
+    if k in (0, 3):  # deep inside an end tier the probability is 1
+        assert inside.sum() == 3
+        np.testing.assert_allclose(lp_np[inside], 0.0, atol=1e-12)
+    else:  # at a middle tier's centre: log(Phi(0.5 / sigma) - Phi(-0.5 / sigma)) (Eq. 2)
+        centre = lik.log_prob(torch.full((1,), k), _t(np.array([float(k)])))
+        assert float(centre) == pytest.approx(float(np.log(2 * ndtr(2.0) - 1)), abs=1e-12)
 
 
-def test_log_ndtr_diff_against_mpmath_precision_tails():
+def test_log_ndtr_diff_against_quadrature_in_the_tails():
     # Exact reference values by integrating the normal density far in the upper tail, where
     # Phi(b) - Phi(a) would round to 0 in double precision.
     hi, lo = _t([12.0, -8.0, 40.0]), _t([10.0, -10.0, 38.0])
