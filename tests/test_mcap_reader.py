@@ -93,21 +93,27 @@ def test_real_rosbag2_without_joint_states(shared_data_dir):
     assert "/rosout" in msg and str(path) in msg
 
 
-def test_foxglove_json_joint_states_matched_by_name(tmp_path):
-    path = tmp_path / "fox.mcap"
+def _foxglove_joints_file(path, messages):
+    """A real MCAP of ``foxglove.JointStates`` JSON ``messages`` (dicts) on ``/joints``."""
     with open(path, "wb") as f:
         w = Writer(f)
         w.start()
         sid = w.register_schema(FOXGLOVE_JOINT_STATES_SCHEMA, "jsonschema", b"{}")
         cid = w.register_channel("/joints", "json", sid)
-        for i in range(6):
-            joints = [{"name": "b", "position": 10.0 + i}, {"name": "a", "position": float(i)}]
-            if i % 2:
-                joints.reverse()  # order changes between messages: matched by name
-            msg = {"timestamp": {"sec": 0, "nsec": i * 10_000_000}, "joints": joints}
+        for i, msg in enumerate(messages):
             w.add_message(cid, log_time=i, publish_time=i, data=json.dumps(msg).encode())
         w.finish()
-    ep = read_episode(path)
+    return path
+
+
+def test_foxglove_json_joint_states_matched_by_name(tmp_path):
+    messages = []
+    for i in range(6):
+        joints = [{"name": "b", "position": 10.0 + i}, {"name": "a", "position": float(i)}]
+        if i % 2:
+            joints.reverse()  # order changes between messages: matched by name
+        messages.append({"timestamp": {"sec": 0, "nsec": i * 10_000_000}, "joints": joints})
+    ep = read_episode(_foxglove_joints_file(tmp_path / "fox.mcap", messages))
     assert ep.channels == ("b", "a")
     np.testing.assert_array_equal(ep.positions, np.stack([10.0 + np.arange(6), np.arange(6)], 1))
     np.testing.assert_allclose(ep.t, np.arange(6) * 0.01)
@@ -115,16 +121,9 @@ def test_foxglove_json_joint_states_matched_by_name(tmp_path):
 
 @pytest.mark.parametrize("stamp", [5, {"sec": "abc"}, {"sec": None}])
 def test_foxglove_json_with_a_malformed_timestamp_is_one_error(tmp_path, stamp):
-    path = tmp_path / "fox.mcap"
-    with open(path, "wb") as f:
-        w = Writer(f)
-        w.start()
-        sid = w.register_schema(FOXGLOVE_JOINT_STATES_SCHEMA, "jsonschema", b"{}")
-        cid = w.register_channel("/joints", "json", sid)
-        for i in range(3):
-            msg = {"timestamp": stamp, "joints": [{"name": "a", "position": float(i)}]}
-            w.add_message(cid, log_time=i, publish_time=i, data=json.dumps(msg).encode())
-        w.finish()
+    messages = [{"timestamp": stamp, "joints": [{"name": "a", "position": float(i)}]}
+                for i in range(3)]
+    path = _foxglove_joints_file(tmp_path / "fox.mcap", messages)
     with pytest.raises(McapInputError, match=r"message 0 on '/joints': malformed timestamp"):
         read_episode(path)
 
