@@ -50,7 +50,8 @@ def demo(
             bar.update(job, description=what)
 
         report = run_demo(campaign, cfg, on_step=_step)
-    table = Table(title=f"Table II analogue ({mode}, seed {seed}): tiers 0..2, "
+    table = Table(title=f"Table II analogue ({mode}, seed {seed}): tiers "
+                        f"0..{cfg.teacher.n_tiers - 1}, "
                         "true reward in tier units")
     for col in ("iteration", "n", "mean tier +- std", "true reward +- std", "top tier"):
         table.add_column(col, justify="right")

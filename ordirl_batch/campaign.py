@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
-import json
 import re
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -252,7 +251,7 @@ class Campaign:
             with atomic.atomic_path(self.dataset_path) as tmp_ds, \
                     atomic.atomic_path(self.manifest_path) as tmp_man:
                 df.write_parquet(tmp_ds)
-                tmp_man.write_text(json.dumps(manifest.to_json(), indent=2) + "\n")
+                tmp_man.write_text(atomic.json_text(manifest.to_json()))
         # atomic_path replaced the manifest first, then the dataset (exit order of the contexts).
 
 

@@ -78,10 +78,14 @@ def intersected_lengths(Z: np.ndarray, box: SearchBox, lambda_: float) -> np.nda
     return np.clip(hi - lo, 0.0, None)
 
 
+def _expected_from_lengths(L: np.ndarray, box: SearchBox, n_samples: int) -> np.ndarray:
+    """``N_s vol(I ∩ B) / vol(B)`` from the side lengths ``L (m, q)`` of ``I ∩ B``."""
+    return n_samples * np.prod(L / box.span, axis=1)  # Eq. (8), 1-D: lambda * N_s
+
+
 def expected_count(Z: np.ndarray, box: SearchBox, lambda_: float, n_samples: int) -> np.ndarray:
     """``E[n]`` of Eq. (8): ``N_s vol(I_lambda(z) ∩ B) / vol(B)``, shape ``(m,)``."""
-    L = intersected_lengths(Z, box, lambda_)
-    return n_samples * np.prod(L / box.span, axis=1)  # Eq. (8), 1-D: lambda * N_s
+    return _expected_from_lengths(intersected_lengths(Z, box, lambda_), box, n_samples)
 
 
 def interval_count(Z: np.ndarray, samples: np.ndarray, box: SearchBox,
@@ -142,7 +146,7 @@ class VariableKappa:
         n = interval_count(Z, self.samples, self.box, self.lambda_)
         L = intersected_lengths(Z, self.box, self.lambda_)
         N_s = self.samples.shape[0]
-        E = N_s * np.prod(L / self.box.span, axis=1)
+        E = _expected_from_lengths(L, self.box, N_s)
         safe_n = np.maximum(n, 1)
         raw = 2.0 * E / safe_n  # Eq. (8)
         kappa = np.where((n == 0) | (raw >= self.cap), self.cap, raw)
