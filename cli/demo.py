@@ -62,5 +62,3 @@ def demo(
     out.print(f"campaign in {report.campaign} ({report.elapsed_s:.0f} s)")
     if report.recording is not None:
         out.print(f"recording: {report.recording} (open it with `rerun {report.recording}`)")
-    if report.note:
-        out.print(report.note)

@@ -130,7 +130,6 @@ class DemoReport:
     rows: tuple[IterationRow, ...]
     recording: Path | None
     elapsed_s: float
-    note: str | None = None
 
 
 def _rows_from(folder: Path, n_tiers: int, iteration: int) -> IterationRow:
@@ -174,17 +173,14 @@ def run_demo(campaign_dir: str | Path, config: DemoRunConfig | None = None,
         labels = execute_proposals(report.directory, out, task=config.task, teacher=teacher)
         ingest([out], labels, root, ingest_cfg)
         rows.append(_rows_from(out, n_tiers, report.iteration))
-    recording, note = None, None
+    recording = None
     if config.recording and config.iterations > 0:
-        try:
-            from ordirl_batch.view.recording import write_recording
-        except ImportError:  # pragma: no cover - the view stage is optional
-            note = "no recording: ordirl_batch.view is not installed"
-        else:
-            step("fit on all episodes and write the Rerun recording")
-            fit_campaign(root, config.fit_config())
-            grid = {"grid_size": QUICK_GRID} if config.quick else {}
-            recording = write_recording(root, root / RECORDING_FILE, **grid)
+        from ordirl_batch.view.recording import write_recording
+
+        step("fit on all episodes and write the Rerun recording")
+        fit_campaign(root, config.fit_config())
+        grid = {"grid_size": QUICK_GRID} if config.quick else {}
+        recording = write_recording(root, root / RECORDING_FILE, **grid)
     atomic.write_json(root / TABLE_FILE, {"rows": [asdict(r) for r in rows],
                                           "seed": config.seed, "mode": config.mode})
-    return DemoReport(root, tuple(rows), recording, time.perf_counter() - t0, note)
+    return DemoReport(root, tuple(rows), recording, time.perf_counter() - t0)
