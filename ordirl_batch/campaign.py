@@ -44,6 +44,36 @@ def package_versions() -> dict[str, str]:
     return out
 
 
+@dataclass(frozen=True)
+class TopicLayout:
+    """One topic of the campaign's recordings and its columns (``manifest.channel_layout``).
+
+    Attributes:
+        topic: the MCAP topic (one per arm on a bimanual rig).
+        schema_name: its schema.
+        names: joint names as in the messages' ``name`` field, in column order; ``()`` when the
+            recordings had empty name arrays (read positionally).
+        channels: the columns of this topic in ``Manifest.channels`` (names prefixed by the topic
+            where two topics share a name; ``joint_0``... or ``--joints`` names when unnamed).
+    """
+
+    topic: str
+    schema_name: str
+    names: tuple[str, ...]
+    channels: tuple[str, ...]
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "names", tuple(self.names))
+        object.__setattr__(self, "channels", tuple(self.channels))
+        if self.names and len(self.names) != len(self.channels):
+            raise CampaignError(f"channel_layout: topic {self.topic!r} has {len(self.names)} "
+                                f"names but {len(self.channels)} channels")
+
+    def to_json(self) -> dict[str, Any]:
+        return {"topic": self.topic, "schema_name": self.schema_name, "names": list(self.names),
+                "channels": list(self.channels)}
+
+
 _ITER_RE = re.compile(r"^iter_(\d{3,})$")  # iter_001 ... iter_999, iter_1000 ...
 
 
@@ -65,6 +95,9 @@ class Manifest:
         dtw_reference: ProMP weights ``(d * B,)`` of the trajectory every demo is warped onto
             (``--align dtw``), fixed at the first ingest so that later ingests align the same
             way; ``None`` for phase alignment.
+        channel_layout: the topics read, in column order (several on a bimanual rig); their
+            ``channels`` concatenated are ``channels``. ``topic``/``schema_name`` are the first
+            entry's. Absent in older manifests: see :attr:`layout`.
     """
 
     tiers: tuple[str, ...]
@@ -78,14 +111,42 @@ class Manifest:
     versions: Mapping[str, str] = field(default_factory=package_versions)
     format_version: int = FORMAT_VERSION
     dtw_reference: tuple[float, ...] | None = None
+    channel_layout: tuple[TopicLayout, ...] | None = None
 
     def __post_init__(self) -> None:
+        if self.channel_layout is not None:
+            layout = tuple(e if isinstance(e, TopicLayout) else TopicLayout(**e)
+                           for e in self.channel_layout)
+            object.__setattr__(self, "channel_layout", layout)
         if self.dtw_reference is not None:
             object.__setattr__(self, "dtw_reference", tuple(float(v) for v in self.dtw_reference))
         object.__setattr__(self, "tiers", tuple(self.tiers))
         object.__setattr__(self, "channels", tuple(self.channels))
         object.__setattr__(self, "versions", dict(self.versions))
         validate(self.to_json(), "manifest")
+        if self.channel_layout is not None:
+            joined = tuple(c for e in self.channel_layout for c in e.channels)
+            first = self.channel_layout[0]
+            if joined != self.channels or (first.topic, first.schema_name) != (
+                    self.topic, self.schema_name):
+                raise CampaignError("channel_layout: its topics' channels must be `channels` in "
+                                    "order, and its first topic `topic`/`schema_name`")
+
+    @property
+    def layout(self) -> tuple[TopicLayout, ...]:
+        """The topics and their columns (one entry, all channels, for a manifest without it)."""
+        if self.channel_layout is not None:
+            return self.channel_layout
+        return (TopicLayout(self.topic, self.schema_name, self.channels, self.channels),)
+
+    def columns(self, entry: TopicLayout) -> slice:
+        """The columns of ``entry`` in ``channels`` (and in a ``(T, d)`` trajectory)."""
+        start = 0
+        for e in self.layout:
+            if e == entry:
+                return slice(start, start + len(e.channels))
+            start += len(e.channels)
+        raise KeyError(entry.topic)
 
     @property
     def n_dofs(self) -> int:
@@ -112,6 +173,8 @@ class Manifest:
             "iteration": self.iteration,
             "versions": dict(self.versions),
             **({} if self.dtw_reference is None else {"dtw_reference": list(self.dtw_reference)}),
+            **({} if self.channel_layout is None else
+               {"channel_layout": [e.to_json() for e in self.channel_layout]}),
         }
 
     @classmethod
@@ -269,5 +332,5 @@ def tier_index(df: pl.DataFrame) -> list[int]:
     return df["tier"].to_physical().fill_null(-1).cast(pl.Int64).to_list()
 
 
-__all__: Sequence[str] = ("Campaign", "Manifest", "check_dataset", "dataset_columns",
+__all__: Sequence[str] = ("Campaign", "Manifest", "TopicLayout", "check_dataset", "dataset_columns",
                           "dataset_dtypes", "empty_dataset", "package_versions", "tier_index")

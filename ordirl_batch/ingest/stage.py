@@ -14,7 +14,13 @@ import numpy as np
 import polars as pl
 
 from ordirl_batch import promp
-from ordirl_batch.campaign import Campaign, Manifest, dataset_dtypes, empty_dataset
+from ordirl_batch.campaign import (
+    Campaign,
+    Manifest,
+    TopicLayout,
+    dataset_dtypes,
+    empty_dataset,
+)
 from ordirl_batch.constants import DEFAULT_N_BASIS, LABEL_METADATA, PROPOSAL_METADATA
 from ordirl_batch.errors import CampaignError, InputDataError, LabelError, McapInputError
 from ordirl_batch.ingest.align import dtw_align
@@ -202,7 +208,9 @@ def ingest(paths: Sequence[str | Path], labels: str | Path | None, campaign_dir:
         first = eps[0]
         manifest = Manifest(tiers=tiers, channels=first.channels, topic=first.topic,
                             schema_name=first.schema_name, n_basis=n_basis, n_phase=n_phase,
-                            align=config.align or "phase")
+                            align=config.align or "phase",
+                            channel_layout=(TopicLayout(first.topic, first.schema_name,
+                                                        first.channels, first.channels),))
         note = first.topic_note
     eps = _check_batch(eps, manifest.topic, manifest.schema_name, manifest.channels)
     ep_labels = [_episode_label(ep, table) for ep in eps]
