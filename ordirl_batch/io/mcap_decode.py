@@ -1,19 +1,21 @@
-"""Decode the messages of one MCAP channel into arrays (times, positions, channel names).
+"""Decode the messages of one MCAP channel into arrays (names, log times, stamps, positions).
 
-ROS 2 ``sensor_msgs/msg/JointState`` (CDR, mcap-ros2-support's decoder), Foxglove JSON
-``foxglove.JointStates`` and ``foxglove.PoseInFrame``. Joints are matched by name, so their order
-may change from message to message. Errors name the file, the message and the field.
+ROS 2 ``sensor_msgs/msg/JointState`` (CDR: numpy fast path of ``io.cdr_joint_state``, which falls
+back to mcap-ros2-support message by message), Foxglove JSON ``foxglove.JointStates`` and
+``foxglove.PoseInFrame``. Joints are matched by name, so their order may change from message to
+message. Errors name the file, the message and the field. Clock policy (which time to use) is the
+reader's: both times are returned as recorded.
 """
 
 from __future__ import annotations
 
 import json
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 from mcap.records import Channel, Message
-from mcap_ros2.decoder import DecoderFactory
 
 from ordirl_batch.constants import (
     CDR_ENCODING,
@@ -24,19 +26,35 @@ from ordirl_batch.constants import (
     POSE_CHANNELS,
 )
 from ordirl_batch.errors import McapInputError
+from ordirl_batch.io.cdr_joint_state import decode_joint_states
+from ordirl_batch.io.mcap_chunks import MessageBlock, _why
 
 
-def decode_messages(path: Path, schema_name: str,
-                    items: list) -> tuple[tuple[str, ...], np.ndarray, np.ndarray]:
-    """Decode ``(schema, channel, message)`` items of one topic.
+@dataclass(frozen=True)
+class TopicArrays:
+    """One topic's signal, in message (file) order.
 
-    Returns:
-        channel names ``(d,)`` (joint names in the first message's order, or ``POSE_CHANNELS``),
-        times in ns ``(T,)`` (header stamps, or log times when the stamps are all equal) and
-        positions ``(T, d)`` in message order.
+    Attributes:
+        names: channel names of the columns: the first message's joint names (``()`` when its
+            JointState ``name`` array is empty: columns are then positional), or
+            ``POSE_CHANNELS``.
+        log_ns: log times, ns, shape ``(T,)`` int64.
+        stamp_ns: header (or Foxglove ``timestamp``) stamps as recorded, zeros kept, ``(T,)``.
+        positions: shape ``(T, d)`` float64, columns in ``names`` order.
     """
+
+    names: tuple[str, ...]
+    log_ns: np.ndarray
+    stamp_ns: np.ndarray
+    positions: np.ndarray
+
+
+def decode_topic(path: Path, block: MessageBlock) -> TopicArrays:
+    """Decode the kept messages of one topic (``block``, from ``io.mcap_chunks.scan_file``)."""
+    schema_name = block.schema.name if block.schema is not None else ""
     if schema_name == JOINT_STATE_SCHEMA:
-        return _decode_joint_state(path, items)
+        return _decode_joint_state(path, block)
+    items = list(block.messages())
     if schema_name == FOXGLOVE_JOINT_STATES_SCHEMA:
         return _decode_json_joints(path, items)
     if schema_name == FOXGLOVE_POSE_SCHEMA:
@@ -44,19 +62,10 @@ def decode_messages(path: Path, schema_name: str,
     raise McapInputError(f"cannot decode schema {schema_name!r}", path)
 
 
-def _why(e: BaseException) -> str:
-    return f"{type(e).__name__}: {e}" if str(e) else type(e).__name__
-
-
 def _check_encoding(path: Path, ch: Channel, want: str) -> None:
     if ch.message_encoding != want:
         raise McapInputError(f"topic {ch.topic!r} has message encoding {ch.message_encoding!r}, "
                              f"expected {want!r}", path)
-
-
-def _stamp_or_log_time(stamps: list[int], log_times: list[int]) -> np.ndarray:
-    s = np.asarray(stamps, dtype=np.int64)
-    return s if np.any(s != s[0]) else np.asarray(log_times, dtype=np.int64)
 
 
 def _by_name(path: Path, names: Sequence[str], ref: tuple[str, ...], values: Sequence[float],
@@ -72,36 +81,33 @@ def _by_name(path: Path, names: Sequence[str], ref: tuple[str, ...], values: Seq
     return [values[index[n]] for n in ref]
 
 
-def _decode_joint_state(path: Path, items: list) -> tuple[tuple[str, ...], np.ndarray, np.ndarray]:
-    schema, ch = items[0][0], items[0][1]
-    _check_encoding(path, ch, CDR_ENCODING)
-    try:
-        decoder = DecoderFactory().decoder_for(ch.message_encoding, schema)
-    except Exception as e:  # noqa: BLE001 - a schema text the ROS 2 parser rejects
-        raise McapInputError(f"cannot parse the {JOINT_STATE_SCHEMA} schema ({_why(e)})",
-                             path) from None
-    if decoder is None:
-        raise McapInputError(f"topic {ch.topic!r}: schema encoding is not ros2msg", path)
-    rows, stamps, log_times = [], [], []
-    ref: tuple[str, ...] | None = None
-    for k, (_, _, m) in enumerate(items):
-        try:
-            msg = decoder(m.data)
-        except Exception as e:  # noqa: BLE001 - CDR that does not match the schema
-            raise McapInputError(f"message {k} on {ch.topic!r} is not valid CDR ({_why(e)})",
-                                 path) from None
-        names, pos = msg.name, msg.position
-        if ref is None:
-            ref = tuple(names)
-            if not ref or len(set(ref)) != len(ref):
-                raise McapInputError(f"message 0: joint names {list(ref)} empty or repeated", path)
-        if names == list(ref) and len(pos) == len(ref):
-            rows.append(pos)
+def _decode_joint_state(path: Path, block: MessageBlock) -> TopicArrays:
+    _check_encoding(path, block.channel, CDR_ENCODING)
+    js = decode_joint_states(block, path)
+    ref = js.runs[0].names
+    if len(set(ref)) != len(ref):
+        raise McapInputError(f"message 0: joint names {list(ref)} repeated", path)
+    d = len(ref) if ref else js.runs[0].position.shape[1]
+    pieces = []
+    for run in js.runs:
+        names, pos = run.names, run.position
+        if names and len(names) != pos.shape[1]:
+            raise McapInputError(f"message {run.start}: {len(names)} joint names but "
+                                 f"{pos.shape[1]} positions", path)
+        if names == ref and pos.shape[1] == d:
+            pieces.append(pos)
+        elif not ref or not names:
+            raise McapInputError(f"message {run.start}: joint names {list(names)} differ from "
+                                 f"the first message's {list(ref)} (an empty name array is read "
+                                 f"by position)", path)
+        elif set(names) != set(ref) or len(set(names)) != len(names):
+            raise McapInputError(f"message {run.start}: joint names {sorted(names)} differ from "
+                                 f"the first message's {sorted(ref)}", path)
         else:
-            rows.append(_by_name(path, names, ref, pos, k))
-        stamps.append(msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec)
-        log_times.append(m.log_time)
-    return ref, _stamp_or_log_time(stamps, log_times), np.asarray(rows, dtype=np.float64)
+            pieces.append(pos[:, [names.index(n) for n in ref]])
+    Y = pieces[0] if len(pieces) == 1 else np.concatenate(pieces)
+    stamp = np.concatenate([r.stamp_ns for r in js.runs])
+    return TopicArrays(ref, block.log_time.copy(), stamp, Y)
 
 
 def _json(path: Path, ch: Channel, m: Message, k: int) -> dict:
@@ -124,7 +130,7 @@ def _json_stamp(path: Path, ch, obj: dict, k: int) -> int:
                              path) from None
 
 
-def _decode_json_joints(path: Path, items: list) -> tuple[tuple[str, ...], np.ndarray, np.ndarray]:
+def _decode_json_joints(path: Path, items: list) -> TopicArrays:
     ch = items[0][1]
     _check_encoding(path, ch, JSON_ENCODING)
     rows, stamps, log_times = [], [], []
@@ -145,10 +151,11 @@ def _decode_json_joints(path: Path, items: list) -> tuple[tuple[str, ...], np.nd
         rows.append(pos if names == list(ref) else _by_name(path, names, ref, pos, k))
         stamps.append(_json_stamp(path, ch, obj, k))
         log_times.append(m.log_time)
-    return ref, _stamp_or_log_time(stamps, log_times), np.asarray(rows, dtype=np.float64)
+    return TopicArrays(ref, np.asarray(log_times, np.int64), np.asarray(stamps, np.int64),
+                       np.asarray(rows, dtype=np.float64))
 
 
-def _decode_pose(path: Path, items: list) -> tuple[tuple[str, ...], np.ndarray, np.ndarray]:
+def _decode_pose(path: Path, items: list) -> TopicArrays:
     ch = items[0][1]
     _check_encoding(path, ch, JSON_ENCODING)
     rows, stamps, log_times = [], [], []
@@ -163,7 +170,8 @@ def _decode_pose(path: Path, items: list) -> tuple[tuple[str, ...], np.ndarray, 
                                  f"({_why(e)})", path) from None
         stamps.append(_json_stamp(path, ch, obj, k))
         log_times.append(m.log_time)
-    return POSE_CHANNELS, _stamp_or_log_time(stamps, log_times), np.asarray(rows, np.float64)
+    return TopicArrays(POSE_CHANNELS, np.asarray(log_times, np.int64),
+                       np.asarray(stamps, np.int64), np.asarray(rows, np.float64).reshape(-1, 7))
 
 
 def continuous_quaternions(Y: np.ndarray) -> np.ndarray:

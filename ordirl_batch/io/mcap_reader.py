@@ -1,10 +1,11 @@
 """Read one demonstration out of an MCAP file.
 
-Topic discovery by schema name, ROS 2 ``sensor_msgs/msg/JointState`` (CDR, decoded by
-mcap-ros2-support), Foxglove JSON ``foxglove.JointStates`` and ``foxglove.PoseInFrame`` (quaternion
-signs made continuous), metadata records, chunk CRCs validated, and truncated files recovered by
-reading the record stream linearly, as mcap's ``NonSeekingReader`` does (the seeking reader needs
-the footer); a file cut inside its summary section keeps all its data and is not partial.
+Topic discovery by schema name, ROS 2 ``sensor_msgs/msg/JointState`` (CDR, numpy fast path with
+mcap-ros2-support as the fallback), Foxglove JSON ``foxglove.JointStates`` and
+``foxglove.PoseInFrame`` (quaternion signs made continuous), metadata records, chunk CRCs validated.
+The file is read in one bounded linear pass (``io.mcap_chunks.scan_file``: chunk sizes capped,
+decompression bounded), so a truncated file keeps the records that survive; a file cut inside its
+summary section keeps all its data and is not partial.
 """
 
 from __future__ import annotations
@@ -17,8 +18,6 @@ from typing import Any
 
 import numpy as np
 from mcap.reader import SeekingReader
-from mcap.records import Channel, DataEnd, Message, Metadata, Schema
-from mcap.stream_reader import CRCValidationError, StreamReader
 
 from ordirl_batch.constants import (
     FOXGLOVE_JOINT_STATES_SCHEMA,
@@ -26,9 +25,16 @@ from ordirl_batch.constants import (
     JOINT_STATE_SCHEMA,
 )
 from ordirl_batch.errors import McapInputError
-from ordirl_batch.io.mcap_decode import _why, continuous_quaternions, decode_messages
+from ordirl_batch.io.mcap_chunks import (
+    DEFAULT_MAX_CHUNK_BYTES,
+    MCAP_MAGIC,
+    McapScan,
+    MessageBlock,
+    _why,
+    scan_file,
+)
+from ordirl_batch.io.mcap_decode import continuous_quaternions, decode_topic
 
-MCAP_MAGIC = b"\x89MCAP0\r\n"
 JOINT_SCHEMAS = (JOINT_STATE_SCHEMA, FOXGLOVE_JOINT_STATES_SCHEMA)  # the preferred kind
 SUPPORTED_SCHEMAS = (*JOINT_SCHEMAS, FOXGLOVE_POSE_SCHEMA)
 
@@ -124,24 +130,49 @@ def list_topics(path: str | Path) -> list[TopicInfo]:
     return _topics_from_summary(summary)
 
 
-def read_episode(path: str | Path, topic: str | None = None) -> RawEpisode:
+def read_episode(path: str | Path, topic: str | None = None, *,
+                 max_chunk_bytes: int = DEFAULT_MAX_CHUNK_BYTES) -> RawEpisode:
     """Read the joint-state (or pose) signal and the metadata records of one MCAP file.
 
-    Raises :class:`McapInputError` for an empty file, a file that is not MCAP, a corrupt chunk
-    (CRC mismatch), no usable topic, malformed messages or non-finite positions. A truncated file
-    is read as far as it goes and returned with ``partial=True``.
+    Raises :class:`McapInputError` for an empty file, a file that is not MCAP, a chunk over
+    ``max_chunk_bytes`` uncompressed, a corrupt chunk (CRC mismatch), no usable topic, malformed
+    messages or non-finite positions. A truncated file is read as far as it goes and returned
+    with ``partial=True``.
     """
     path = Path(path)
-    data = _read_bytes(path)
+
+    def keep(channel, schema) -> bool:  # the messages worth holding: those we can decode
+        return channel.topic == topic or (schema is not None and schema.name in SUPPORTED_SCHEMAS)
+
+    scan = scan_file(path, keep, max_chunk_bytes=max_chunk_bytes)
+    return _episode_from_scan(path, scan, topic)
+
+
+def _topics_from_scan(scan: McapScan) -> list[TopicInfo]:
+    out = []
+    for ch in scan.channels.values():
+        schema = scan.schema_of(ch)
+        out.append(TopicInfo(ch.topic, schema.name if schema else "", ch.message_encoding,
+                             scan.counts.get(ch.id, 0)))
+    return sorted(out, key=lambda t: t.topic)
+
+
+def _episode_from_scan(path: Path, scan: McapScan, topic: str | None) -> RawEpisode:
+    """Choose the topic and decode it; ``partial`` unless the data section was whole."""
+    partial = not scan.complete
+    n = sum(scan.counts.values())
     try:
-        return _read_complete(path, data, topic)
-    except _Truncated:
-        return _read_truncated(path, data, topic)
-
-
-# --- the two ways of reading ----------------------------------------------------------------
-class _Truncated(Exception):
-    """The seeking reader could not find a summary: read the stream linearly instead."""
+        chosen, note = choose_topic(_topics_from_scan(scan), topic, path)
+    except McapInputError as e:
+        if not partial:
+            raise
+        raise McapInputError(f"truncated MCAP file: too little survives ({n} messages "
+                             f"recovered, {str(e).removeprefix(f'{path}: ')})", path) from None
+    block = scan.block(chosen.topic)
+    if partial and block is None:
+        raise McapInputError(f"truncated MCAP file: too little survives (0 messages on "
+                             f"{chosen.topic!r}, {n} in all)", path)
+    return _decode(path, chosen, block, scan.metadata, partial=partial, note=note)
 
 
 def _read_bytes(path: Path) -> bytes:
@@ -166,78 +197,20 @@ def _topics_from_summary(summary: Any) -> list[TopicInfo]:
     return sorted(out, key=lambda t: t.topic)
 
 
-def _read_complete(path: Path, data: bytes, topic: str | None) -> RawEpisode:
-    try:
-        reader = SeekingReader(io.BytesIO(data), validate_crcs=True)
-        summary = reader.get_summary()
-    except Exception as e:  # noqa: BLE001 - footer or summary unreadable: truncated
-        raise _Truncated() from e
-    if summary is None or not summary.chunk_indexes:
-        raise _Truncated()
-    chosen, note = choose_topic(_topics_from_summary(summary), topic, path)
-    try:
-        metadata = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
-        items = [(s, c, m) for s, c, m in reader.iter_messages(topics=[chosen.topic],
-                                                             log_time_order=False)]
-    except CRCValidationError as e:
-        raise McapInputError(f"corrupt chunk ({e})", path) from None
-    except Exception as e:  # noqa: BLE001 - zstd/lz4 errors, bad records inside a chunk
-        raise McapInputError(f"corrupt chunk ({_why(e)})", path) from None
-    return _decode(path, chosen, items, metadata, partial=False, note=note)
-
-
-def _read_truncated(path: Path, data: bytes, topic: str | None) -> RawEpisode:
-    """One linear pass over the records (what the non-seeking reader does), keeping what
-    survives. ``partial`` unless the data section is complete (its DataEnd record was read)."""
-    schemas: dict[int, Schema] = {}
-    channels: dict[int, Channel] = {}
-    by_channel: dict[int, list[tuple[Schema | None, Channel, Message]]] = {}
-    metadata: dict[str, dict[str, str]] = {}
-    complete = False
-    try:
-        for record in StreamReader(io.BytesIO(data), validate_crcs=True).records:
-            if isinstance(record, Schema):
-                schemas[record.id] = record
-            elif isinstance(record, Channel):
-                channels[record.id] = record
-            elif isinstance(record, Message) and record.channel_id in channels:
-                ch = channels[record.channel_id]
-                by_channel.setdefault(ch.id, []).append((schemas.get(ch.schema_id), ch, record))
-            elif isinstance(record, Metadata):
-                metadata[record.name] = dict(record.metadata)
-            elif isinstance(record, DataEnd):
-                complete = True
-                break
-    except CRCValidationError as e:
-        raise McapInputError(f"corrupt chunk ({e})", path) from None
-    except Exception:  # noqa: BLE001 - EndOfFile, RecordLengthLimitExceeded, struct.error...
-        pass  # the stream ends inside a record: keep what came before
-    partial = not complete
-    topics = sorted((TopicInfo(ch.topic, schemas[ch.schema_id].name if ch.schema_id in schemas
-                               else "", ch.message_encoding, len(by_channel.get(ch.id, [])))
-                     for ch in channels.values()), key=lambda t: t.topic)
-    n = sum(len(v) for v in by_channel.values())
-    try:
-        chosen, note = choose_topic(topics, topic, path)
-    except McapInputError as e:
-        if not partial:
-            raise
-        raise McapInputError(f"truncated MCAP file: too little survives ({n} messages "
-                             f"recovered, {str(e).removeprefix(f'{path}: ')})", path) from None
-    items = [it for ch_id, v in by_channel.items() if channels[ch_id].topic == chosen.topic
-             for it in v]
-    if partial and not items:
-        raise McapInputError(f"truncated MCAP file: too little survives (0 messages on "
-                             f"{chosen.topic!r}, {n} in all)", path)
-    return _decode(path, chosen, items, metadata, partial=partial, note=note)
-
-
 # --- decoding -------------------------------------------------------------------------------
-def _decode(path: Path, chosen: TopicInfo, items: list, metadata: dict, *, partial: bool,
-            note: str | None) -> RawEpisode:
-    if not items:
+def _stamp_or_log_time(stamps: np.ndarray, log_times: np.ndarray) -> np.ndarray:
+    return stamps if np.any(stamps != stamps[0]) else log_times
+
+
+def _decode(path: Path, chosen: TopicInfo, block: MessageBlock | None, metadata: dict, *,
+            partial: bool, note: str | None) -> RawEpisode:
+    if block is None or not len(block):
         raise McapInputError(f"topic {chosen.topic!r} holds no messages", path)
-    channels, t_ns, Y = decode_messages(path, chosen.schema_name, items)
+    arrays = decode_topic(path, block)
+    channels, Y = arrays.names, arrays.positions
+    if not channels:
+        raise McapInputError("message 0: joint names [] empty or repeated", path)
+    t_ns = _stamp_or_log_time(arrays.stamp_ns, arrays.log_ns)
     bad = ~np.isfinite(Y)
     if bad.any():
         k, j = np.argwhere(bad)[0]

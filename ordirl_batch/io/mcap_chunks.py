@@ -1,0 +1,373 @@
+"""Read an MCAP file's data section in one bounded pass: schemas, channels, metadata, and the
+messages of the channels asked for, as arrays (no Python object per message).
+
+Why not mcap's own readers: they trust a chunk's declared uncompressed size (a 131 KB file can
+declare, and inflate to, 4 GiB), and they build one ``Message`` object per message. Here:
+
+- a chunk whose declared uncompressed size is over ``max_chunk_bytes`` is refused before anything
+  is decompressed, and decompression is streamed and stops one byte past the declared size, so a
+  chunk that lies about its size costs at most the limit (zstd via ``zstandard``'s stream reader,
+  lz4 via ``lz4.frame`` with ``max_length``);
+- every record is read from the file on its own (never the whole file), and a record is never read
+  past the end of the file: peak memory is one chunk plus the kept messages, whatever a file claims;
+- messages inside a chunk are located with numpy when consecutive records have one length (the
+  usual case: one topic of fixed layout), else record by record;
+- chunk CRCs are checked (a mismatch is a corrupt chunk);
+- a file that ends inside a record (truncated) stops the pass: what came before is kept and
+  ``complete`` is False. Reaching the DataEnd record means the data section is whole.
+
+Schemas and channels are taken from the data section (the MCAP spec puts them before the first
+message that uses them), so the summary is never needed.
+"""
+
+from __future__ import annotations
+
+import io
+import os
+import struct
+import zlib
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import lz4.frame
+import numpy as np
+import zstandard
+from mcap.data_stream import ReadDataStream
+from mcap.opcode import Opcode
+from mcap.records import Channel, Message, Metadata, Schema
+
+from ordirl_batch.errors import McapInputError
+
+MCAP_MAGIC = b"\x89MCAP0\r\n"
+DEFAULT_MAX_CHUNK_BYTES = 256 * 2**20  # 256 MiB: rosbag2 writes chunks of a few MiB
+_REC = struct.Struct("<BQ")  # opcode, record length
+_MSG = struct.Struct("<HIQQ")  # channel id, sequence, log time, publish time
+_MSG_HEAD = _MSG.size  # 22 bytes before a message's payload
+_CHUNK_HEAD = struct.Struct("<QQQI")  # start time, end time, uncompressed size, uncompressed crc
+
+KeepFn = Callable[[Channel, Schema | None], bool]
+
+
+def _why(e: BaseException) -> str:
+    return f"{type(e).__name__}: {e}" if str(e) else type(e).__name__
+
+
+@dataclass(frozen=True)
+class MessageBlock:
+    """The messages of one channel, in file order.
+
+    Attributes:
+        channel, schema: the channel's records (schema None when the channel has none).
+        log_time: log times in ns, shape ``(n,)`` int64.
+        data: the payloads back to back, shape ``(total,)`` uint8.
+        offsets, lengths: where message ``k``'s payload is in ``data``, shapes ``(n,)`` int64.
+    """
+
+    channel: Channel
+    schema: Schema | None
+    log_time: np.ndarray
+    data: np.ndarray
+    offsets: np.ndarray
+    lengths: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.log_time.shape[0])
+
+    @property
+    def topic(self) -> str:
+        return self.channel.topic
+
+    def payload(self, k: int) -> bytes:
+        """Message ``k``'s payload."""
+        a = int(self.offsets[k])
+        return self.data[a:a + int(self.lengths[k])].tobytes()
+
+    def messages(self) -> Iterator[tuple[Schema | None, Channel, Message]]:
+        """``(schema, channel, Message)`` per message, as mcap's readers yield them (for the
+        decoders that work message by message)."""
+        for k in range(len(self)):
+            t = int(self.log_time[k])
+            yield self.schema, self.channel, Message(channel_id=self.channel.id, sequence=k,
+                                                     log_time=t, publish_time=t,
+                                                     data=self.payload(k))
+
+
+@dataclass
+class McapScan:
+    """What one pass over a file's data section found.
+
+    Attributes:
+        schemas, channels: by id.
+        metadata: metadata records, name -> string map.
+        blocks: channel id -> its kept messages (only channels that ``keep`` accepted and that
+            have at least one message).
+        counts: channel id -> number of messages seen (kept or not).
+        complete: the DataEnd record was reached (False: the file is truncated).
+        n_chunks: chunks decompressed.
+    """
+
+    path: Path
+    schemas: dict[int, Schema] = field(default_factory=dict)
+    channels: dict[int, Channel] = field(default_factory=dict)
+    metadata: dict[str, dict[str, str]] = field(default_factory=dict)
+    blocks: dict[int, MessageBlock] = field(default_factory=dict)
+    counts: dict[int, int] = field(default_factory=dict)
+    complete: bool = False
+    n_chunks: int = 0
+
+    def schema_of(self, channel: Channel) -> Schema | None:
+        return self.schemas.get(channel.schema_id)
+
+    def block(self, topic: str) -> MessageBlock | None:
+        """The kept messages of ``topic`` (None when none were kept)."""
+        for b in self.blocks.values():
+            if b.channel.topic == topic:
+                return b
+        return None
+
+
+class _Truncated(Exception):
+    """The file ends inside a record."""
+
+
+class _Collector:
+    """Accumulates kept messages per channel as numpy pieces."""
+
+    def __init__(self) -> None:
+        self.pieces: dict[int, list[tuple[np.ndarray, np.ndarray, np.ndarray]]] = {}
+
+    def add(self, ch_id: int, payloads: np.ndarray, lengths: np.ndarray,
+            log_time: np.ndarray) -> None:
+        """``payloads``: concatenated bytes (1-D uint8) of messages with ``lengths``."""
+        self.pieces.setdefault(ch_id, []).append((payloads, lengths, log_time))
+
+    def blocks(self, scan: McapScan) -> dict[int, MessageBlock]:
+        out = {}
+        for ch_id, pieces in self.pieces.items():
+            data = np.concatenate([p[0] for p in pieces]) if len(pieces) > 1 else pieces[0][0]
+            lengths = np.concatenate([p[1] for p in pieces]).astype(np.int64)
+            log_time = np.concatenate([p[2] for p in pieces]).astype(np.int64)
+            offsets = np.zeros_like(lengths)
+            np.cumsum(lengths[:-1], out=offsets[1:])
+            ch = scan.channels[ch_id]
+            out[ch_id] = MessageBlock(ch, scan.schema_of(ch), log_time, data, offsets, lengths)
+        return out
+
+
+def scan_file(path: str | Path, keep: KeepFn | None = None, *,
+              max_chunk_bytes: int = DEFAULT_MAX_CHUNK_BYTES) -> McapScan:
+    """One bounded pass over an MCAP file (see the module docstring).
+
+    Args:
+        path: the file.
+        keep: which channels' messages to keep (all when None).
+        max_chunk_bytes: largest uncompressed chunk (and largest record) accepted.
+
+    Raises :class:`McapInputError` (naming the file) for an unreadable, empty or non-MCAP file, a
+    chunk over the limit, a corrupt chunk (CRC, compression, records inside it), an unknown
+    compression.
+    """
+    path = Path(path)
+    scan = McapScan(path)
+    try:
+        f = open(path, "rb")  # noqa: SIM115 - closed below
+    except OSError as e:
+        raise McapInputError(f"cannot read file ({e.strerror})", path) from None
+    with f:
+        size = os.fstat(f.fileno()).st_size
+        if size == 0:
+            raise McapInputError("empty file (0 bytes)", path)
+        if f.read(len(MCAP_MAGIC)) != MCAP_MAGIC:
+            raise McapInputError("not an MCAP file (bad magic bytes)", path)
+        reader = _FileReader(f, size, path, scan, keep, max_chunk_bytes)
+        try:
+            reader.run()
+        except _Truncated:
+            pass
+        scan.blocks = reader.collector.blocks(scan)
+    return scan
+
+
+class _FileReader:
+    def __init__(self, f, size: int, path: Path, scan: McapScan, keep: KeepFn | None,
+                 limit: int) -> None:
+        self.f, self.size, self.path, self.scan = f, size, path, scan
+        self.keep_fn, self.limit = keep, limit
+        self.kept: dict[int, bool] = {}
+        self.collector = _Collector()
+
+    # --- records of the data section ---------------------------------------------------
+    def _read(self, n: int) -> bytes:
+        if n > self.size - self.f.tell():
+            raise _Truncated()
+        return self.f.read(n)
+
+    def run(self) -> None:
+        while True:
+            head = self.f.read(_REC.size)
+            if len(head) < _REC.size:
+                raise _Truncated()
+            op, length = _REC.unpack(head)
+            start = self.f.tell() - _REC.size
+            if op in (Opcode.CHUNK, Opcode.SCHEMA, Opcode.CHANNEL, Opcode.MESSAGE,
+                      Opcode.METADATA):
+                if length > self.size - self.f.tell():
+                    raise _Truncated()
+                if length > self.limit + (1 << 20):
+                    raise McapInputError(f"record at byte {start} is {length} bytes long, over "
+                                         f"the limit of {self.limit} (--max-chunk-mb)", self.path)
+                body = self._read(length)
+                if op == Opcode.CHUNK:
+                    self._chunk(body, start)
+                else:
+                    self._record(op, body, start)
+            elif op == Opcode.DATA_END:
+                self.scan.complete = True
+                return
+            elif op == Opcode.FOOTER:  # no DataEnd (not written by mcap's writers): whole
+                self.scan.complete = True
+                return
+            else:  # header, indexes, attachments, statistics: not needed
+                if length > self.size - self.f.tell():
+                    raise _Truncated()
+                self.f.seek(length, io.SEEK_CUR)
+
+    def _record(self, op: int, body: bytes, where: int) -> None:
+        """A Schema, Channel, Message or Metadata record (outside or inside a chunk)."""
+        try:
+            if op == Opcode.MESSAGE:
+                ch_id, _, log_time, _ = _MSG.unpack_from(body, 0)
+                self._message(ch_id, np.frombuffer(body, np.uint8, offset=_MSG_HEAD),
+                              np.array([len(body) - _MSG_HEAD]), np.array([log_time]))
+                return
+            stream = ReadDataStream(io.BytesIO(body))
+            if op == Opcode.SCHEMA:
+                s = Schema.read(stream)
+                self.scan.schemas[s.id] = s
+            elif op == Opcode.CHANNEL:
+                c = Channel.read(stream)
+                self.scan.channels[c.id] = c
+            elif op == Opcode.METADATA:
+                m = Metadata.read(stream)
+                self.scan.metadata[m.name] = dict(m.metadata)
+        except McapInputError:
+            raise
+        except Exception as e:  # noqa: BLE001 - struct.error, UnicodeDecodeError...
+            raise McapInputError(f"malformed record at byte {where} ({_why(e)})",
+                                 self.path) from None
+
+    def _message(self, ch_id: int, payloads: np.ndarray, lengths: np.ndarray,
+                 log_time: np.ndarray) -> None:
+        self.scan.counts[ch_id] = self.scan.counts.get(ch_id, 0) + len(lengths)
+        keep = self.kept.get(ch_id)
+        if keep is None:
+            ch = self.scan.channels.get(ch_id)
+            if ch is None:
+                return  # a message before its channel: nothing can decode it
+            keep = self.keep_fn is None or bool(self.keep_fn(ch, self.scan.schema_of(ch)))
+            self.kept[ch_id] = keep
+        if keep:
+            self.collector.add(ch_id, payloads, lengths, log_time)
+
+    # --- chunks ----------------------------------------------------------------------
+    def _chunk(self, body: bytes, where: int) -> None:
+        try:
+            _, _, declared, crc = _CHUNK_HEAD.unpack_from(body, 0)
+            (n_comp,) = struct.unpack_from("<I", body, _CHUNK_HEAD.size)
+            pos = _CHUNK_HEAD.size + 4
+            compression = body[pos:pos + n_comp].decode()
+            pos += n_comp
+            (n_data,) = struct.unpack_from("<Q", body, pos)
+            pos += 8
+        except (struct.error, UnicodeDecodeError) as e:
+            raise McapInputError(f"corrupt chunk at byte {where} ({_why(e)})", self.path) from None
+        if declared > self.limit:
+            raise McapInputError(f"chunk at byte {where} declares {declared} bytes uncompressed, "
+                                 f"over the limit of {self.limit} (--max-chunk-mb)", self.path)
+        data = memoryview(body)[pos:pos + n_data]
+        if len(data) < n_data:
+            raise McapInputError(f"corrupt chunk at byte {where} (its data runs past the record)",
+                                 self.path)
+        raw = decompress_chunk(data, compression, declared, self.path, where)
+        if crc != 0 and zlib.crc32(raw) != crc:
+            raise McapInputError(f"corrupt chunk at byte {where} (CRC mismatch: expected {crc}, "
+                                 f"computed {zlib.crc32(raw)})", self.path)
+        self.scan.n_chunks += 1
+        self._chunk_records(raw, where)
+
+    def _chunk_records(self, raw: bytes, where: int) -> None:
+        """Walk the records of a decompressed chunk; runs of equal-length messages in numpy."""
+        n, pos = len(raw), 0
+        while pos < n:
+            if pos + _REC.size > n:
+                raise McapInputError(f"corrupt chunk at byte {where} (a record header runs past "
+                                     "the chunk)", self.path)
+            op, length = _REC.unpack_from(raw, pos)
+            end = pos + _REC.size + length
+            if end > n:
+                raise McapInputError(f"corrupt chunk at byte {where} (a record runs past the "
+                                     "chunk)", self.path)
+            if op != Opcode.MESSAGE or length < _MSG_HEAD:
+                if op in (Opcode.SCHEMA, Opcode.CHANNEL, Opcode.METADATA):
+                    self._record(op, raw[pos + _REC.size:end], where)
+                elif op == Opcode.MESSAGE:
+                    raise McapInputError(f"corrupt chunk at byte {where} (a message record of "
+                                         f"{length} bytes)", self.path)
+                pos = end
+                continue
+            stride = _REC.size + length
+            m = 1
+            if end + _REC.size <= n and _REC.unpack_from(raw, end) == (Opcode.MESSAGE, length):
+                k = (n - pos) // stride  # how many records of this length could follow
+                ops = np.ndarray((k,), np.uint8, raw, pos, (stride,))
+                lens = np.ndarray((k,), "<u8", raw, pos + 1, (stride,))
+                ok = (ops == Opcode.MESSAGE) & (lens == length)
+                m = k if ok.all() else int(np.argmin(ok))
+            body = pos + _REC.size
+            ch = np.ndarray((m,), "<u2", raw, body, (stride,))
+            log_time = np.ndarray((m,), "<u8", raw, body + 6, (stride,))
+            payloads = np.ndarray((m, length - _MSG_HEAD), np.uint8, raw, body + _MSG_HEAD,
+                                  (stride, 1))
+            for c in np.unique(ch) if m > 1 else ch:
+                sel = slice(None) if m == 1 or (ch == c).all() else ch == c
+                p = payloads[sel]
+                self._message(int(c), np.ascontiguousarray(p).reshape(-1),
+                              np.full(p.shape[0], length - _MSG_HEAD), log_time[sel].copy())
+            pos += stride * m
+
+
+def decompress_chunk(data: bytes | memoryview, compression: str, declared: int,
+                     path: Path | str, where: int = 0) -> bytes:
+    """A chunk's records, decompressed without ever holding more than ``declared + 1`` bytes.
+
+    Raises McapInputError when the data does not decompress to exactly ``declared`` bytes.
+    """
+    try:
+        if compression == "":
+            raw = bytes(data)
+        elif compression == "zstd":
+            reader = zstandard.ZstdDecompressor().stream_reader(data, read_across_frames=True)
+            parts, got = [], 0
+            while got <= declared:  # read() may return less than asked: loop, bounded
+                part = reader.read(declared + 1 - got)
+                if not part:
+                    break
+                parts.append(part)
+                got += len(part)
+            raw = parts[0] if len(parts) == 1 else b"".join(parts)
+        elif compression == "lz4":
+            d = lz4.frame.LZ4FrameDecompressor()
+            raw = d.decompress(data, max_length=declared + 1)
+        else:
+            raise McapInputError(f"chunk at byte {where} uses unsupported compression "
+                                 f"{compression!r}", path)
+    except McapInputError:
+        raise
+    except Exception as e:  # noqa: BLE001 - ZstdError, RuntimeError of lz4
+        raise McapInputError(f"corrupt chunk at byte {where} ({_why(e)})", path) from None
+    if len(raw) != declared:
+        more = "more" if len(raw) > declared else "fewer"
+        raise McapInputError(f"corrupt chunk at byte {where} (decompresses to {more} than the "
+                             f"{declared} bytes it declares)", path)
+    return raw
