@@ -12,9 +12,12 @@ JSONSCHEMA_ENCODING = "jsonschema"
 JOINT_STATE_SCHEMA = "sensor_msgs/msg/JointState"
 FOXGLOVE_POSE_SCHEMA = "foxglove.PoseInFrame"
 FOXGLOVE_JOINT_STATES_SCHEMA = "foxglove.JointStates"
+JOINT_TRAJECTORY_SCHEMA = "trajectory_msgs/msg/JointTrajectory"
 
 DEFAULT_JOINT_TOPIC = "/joint_states"
 DEFAULT_POSE_TOPIC = "/ee_pose"
+# ros2_control's joint_trajectory_controller subscribes to ``~/joint_trajectory``.
+DEFAULT_CONTROLLER_TOPIC = "/joint_trajectory_controller/joint_trajectory"
 
 # Names of the pose channels, in the order they are stored (position, then quaternion x, y, z, w).
 POSE_CHANNELS = ("x", "y", "z", "qx", "qy", "qz", "qw")

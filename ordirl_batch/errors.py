@@ -37,3 +37,7 @@ class CampaignError(OrdirlError):
 
 class ModelError(OrdirlError):
     """A model that cannot be fitted (too few labels, one tier) or a checkpoint that mismatches."""
+
+
+class LimitError(OrdirlError):
+    """A proposal that would exceed a joint limit, refused under ``--strict-limits``."""

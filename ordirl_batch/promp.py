@@ -2,7 +2,8 @@
 
 Normalised Gaussian basis functions equally spaced in phase ``s in [0, 1]``; weights by ridge
 least squares, all demonstrations and all channels in one solve; the inverse (weights ->
-trajectory at any number of steps) in the same module.
+trajectory at any number of steps) in the same module, with its analytic phase derivatives
+(:func:`basis_derivatives`, :func:`trajectory_derivatives`) for velocities and accelerations.
 
 Weight layout is **dof-major**: ``W[n, j * n_basis + b]`` is basis ``b`` of channel ``j``.
 No function here mutates its inputs (movement_primitives normalises the caller's time array in
@@ -54,6 +55,36 @@ def basis(phase: np.ndarray, n_basis: int) -> np.ndarray:
     a -= a.max(axis=1, keepdims=True)
     phi = np.exp(a)
     return phi / phi.sum(axis=1, keepdims=True)
+
+
+def basis_derivatives(phase: np.ndarray, n_basis: int) -> tuple[np.ndarray, np.ndarray,
+                                                                   np.ndarray]:
+    """The basis of :func:`basis` and its first and second derivatives in phase, in closed form.
+
+    With ``a_b(s) = -(s - c_b)^2 / (2 h^2)`` and ``psi_b = exp(a_b) / sum_k exp(a_k)``:
+    ``psi_b' = psi_b (a_b' - m)`` where ``m = sum_k psi_k a_k'`` and
+    ``psi_b'' = psi_b ((a_b' - m)^2 - v)`` where ``v = sum_k psi_k (a_k' - m)^2`` (the
+    ``a_b'' = -1/h^2`` terms cancel because the basis sums to 1).
+
+    Args:
+        phase: phases, shape ``(T,)``.
+        n_basis: ``B >= 1``.
+
+    Returns:
+        ``(Psi, dPsi/ds, d2Psi/ds2)``, each shape ``(T, B)``; the derivative rows sum to 0.
+    """
+    Psi = basis(phase, n_basis)
+    B = Psi.shape[1]
+    if B == 1:
+        zeros = np.zeros_like(Psi)
+        return Psi, zeros, zeros.copy()
+    s = np.asarray(phase, dtype=np.float64).reshape(-1)
+    centres = np.linspace(0.0, 1.0, B)
+    h = 1.0 / (B - 1)
+    da = -(s[:, None] - centres[None, :]) / h**2  # a_b'(s), (T, B)
+    centred = da - np.sum(Psi * da, axis=1, keepdims=True)  # a_b' - m
+    var = np.sum(Psi * centred**2, axis=1, keepdims=True)  # v
+    return Psi, Psi * centred, Psi * (centred**2 - var)
 
 
 def fit_weights(
@@ -132,6 +163,44 @@ def trajectory(
     Psi = basis(s, B)  # (T, B)
     omega = W.reshape(W.shape[0], d, B)  # (N, d, B)
     return np.einsum("tb,ndb->ntd", Psi, omega)
+
+
+def trajectory_derivatives(
+    W: np.ndarray,
+    n_basis: int,
+    n_dofs: int,
+    phase: np.ndarray,
+    duration_s: float = 1.0,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Positions, velocities and accelerations of Eq. (9) at ``phase``, analytic, in time.
+
+    The phase runs uniformly over the duration, ``s = t / D``, so ``dy/dt = Psi'(s)^T omega / D``
+    and ``d2y/dt2 = Psi''(s)^T omega / D^2``.
+
+    Args:
+        W: weights, shape ``(N, d * B)`` or ``(d * B,)``, dof-major.
+        n_basis: ``B``.
+        n_dofs: ``d``.
+        phase: phases, shape ``(T,)``.
+        duration_s: ``D > 0``, the time the phase takes from 0 to 1.
+
+    Returns:
+        ``(Y, dY/dt, d2Y/dt2)``, each shape ``(N, T, d)``.
+    """
+    if not (np.isfinite(duration_s) and duration_s > 0):
+        raise InputDataError(f"duration must be finite and > 0, got {duration_s}")
+    W = np.asarray(W, dtype=np.float64)
+    if W.ndim == 1:
+        W = W[None]
+    B, d = int(n_basis), int(n_dofs)
+    if W.ndim != 2 or W.shape[1] != d * B:
+        raise InputDataError(f"W must be (N, {d * B}) for {d} dofs x {B} basis, got {W.shape}")
+    Psi, dPsi, d2Psi = basis_derivatives(np.asarray(phase, dtype=np.float64).reshape(-1), B)
+    omega = W.reshape(W.shape[0], d, B)  # (N, d, B)
+    Y = np.einsum("tb,ndb->ntd", Psi, omega)  # Eq. (9)
+    dY = np.einsum("tb,ndb->ntd", dPsi, omega) / duration_s
+    d2Y = np.einsum("tb,ndb->ntd", d2Psi, omega) / duration_s**2
+    return Y, dY, d2Y
 
 
 def reconstruction_rmse(

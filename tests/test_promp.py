@@ -97,3 +97,32 @@ def test_property_fit_is_linear_and_constant_equivariant(Y, shift):
     np.testing.assert_allclose(W_s - W, shift, atol=1e-6 * (1 + np.abs(Y).max()))
     np.testing.assert_allclose(promp.fit_weights(2 * Y, B, ridge=0.0), 2 * W,
                                atol=1e-7 * (1 + np.abs(W).max()))
+
+
+def test_analytic_derivatives_match_central_differences_of_a_finely_sampled_path():
+    rng = np.random.default_rng(7)
+    B, d, D = 9, 3, 2.5  # a 2.5 s motion
+    W = rng.normal(size=(2, d * B))
+    s = promp.phase_grid(401)
+    Y, V, A = promp.trajectory_derivatives(W, B, d, s, duration_s=D)
+    np.testing.assert_allclose(Y, promp.trajectory(W, B, d, phase=s), atol=1e-12)
+    # An independent path: positions only, on a fine grid in time, differenced centrally.
+    dt = 1e-5
+    t = s * D
+    fine = lambda tt: promp.trajectory(W, B, d, phase=tt / D)  # noqa: E731
+    V_fd = (fine(t + dt) - fine(t - dt)) / (2 * dt)
+    A_fd = (fine(t + dt) - 2 * fine(t) + fine(t - dt)) / dt**2
+    scale_v, scale_a = np.abs(V).max(), np.abs(A).max()
+    assert scale_v > 1 and scale_a > 1  # a motion that moves, so the check has teeth
+    np.testing.assert_allclose(V, V_fd, atol=1e-7 * scale_v)
+    np.testing.assert_allclose(A, A_fd, atol=1e-3 * scale_a)
+    # A constant trajectory has zero derivatives (the basis is a partition of unity).
+    _, V0, A0 = promp.trajectory_derivatives(np.full(d * B, 0.7), B, d, s, duration_s=D)
+    assert np.abs(V0).max() < 1e-9 and np.abs(A0).max() < 1e-6
+    # Twice as slow: half the velocity, a quarter of the acceleration, the same path.
+    Y2, V2, A2 = promp.trajectory_derivatives(W, B, d, s, duration_s=2 * D)
+    np.testing.assert_allclose(Y2, Y)
+    np.testing.assert_allclose(V2, V / 2)
+    np.testing.assert_allclose(A2, A / 4)
+    with pytest.raises(InputDataError):
+        promp.trajectory_derivatives(W, B, d, s, duration_s=0.0)

@@ -1,13 +1,16 @@
 """Write demonstrations and proposals as real MCAP files (ROS 2 JointState CDR + Foxglove JSON).
 
 One function, :func:`write_episode`, used by the sample-log generator, ``ordirl propose`` and the
-simulator, so that every file we write is the file a real robot would record.
+simulator, so that every file we write is the file a real robot would record. A proposal also
+holds one ``trajectory_msgs/msg/JointTrajectory`` per controller (:class:`TrajectoryMessage`),
+the command a ros2_control ``joint_trajectory_controller`` executes.
 """
 
 from __future__ import annotations
 
 import json
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -19,15 +22,66 @@ from ordirl_batch.constants import (
     DEFAULT_POSE_TOPIC,
     FOXGLOVE_POSE_SCHEMA,
     JOINT_STATE_SCHEMA,
+    JOINT_TRAJECTORY_SCHEMA,
     JSON_ENCODING,
     JSONSCHEMA_ENCODING,
 )
 from ordirl_batch.errors import InputDataError
-from ordirl_batch.io.msgdefs import JOINT_STATE_MSGDEF, foxglove_pose_schema_bytes
+from ordirl_batch.io.msgdefs import (
+    JOINT_STATE_MSGDEF,
+    JOINT_TRAJECTORY_MSGDEF,
+    foxglove_pose_schema_bytes,
+)
 
 
 def _stamp(t_ns: int) -> tuple[int, int]:
     return int(t_ns // 1_000_000_000), int(t_ns % 1_000_000_000)
+
+
+@dataclass(frozen=True)
+class TrajectoryMessage:
+    """One ``trajectory_msgs/msg/JointTrajectory`` with one point per sample.
+
+    Attributes:
+        topic: the controller's command topic.
+        joint_names: ``d`` names, in column order.
+        time_from_start_ns: ``(T,)`` int64, strictly increasing, the first 0.
+        positions, velocities, accelerations: ``(T, d)`` float64.
+    """
+
+    topic: str
+    joint_names: tuple[str, ...]
+    time_from_start_ns: np.ndarray
+    positions: np.ndarray
+    velocities: np.ndarray
+    accelerations: np.ndarray
+
+    def __post_init__(self) -> None:
+        t = np.asarray(self.time_from_start_ns, dtype=np.int64)
+        object.__setattr__(self, "time_from_start_ns", t)
+        object.__setattr__(self, "joint_names", tuple(str(n) for n in self.joint_names))
+        shape = (t.shape[0], len(self.joint_names))
+        for name in ("positions", "velocities", "accelerations"):
+            a = np.asarray(getattr(self, name), dtype=np.float64)
+            if a.shape != shape:
+                raise InputDataError(f"JointTrajectory {name} must be {shape}, got {a.shape}")
+            object.__setattr__(self, name, a)
+        if t.ndim != 1 or t.size < 1 or np.any(np.diff(t) <= 0) or t[0] < 0:
+            raise InputDataError("JointTrajectory time_from_start must be >= 0 and strictly "
+                                 "increasing")
+
+    def to_ros(self) -> dict:
+        """The message as the dict mcap-ros2-support encodes; header stamp 0 = start on receipt
+        (joint_trajectory_controller's convention)."""
+        points = []
+        for i, t in enumerate(self.time_from_start_ns.tolist()):
+            sec, nsec = _stamp(t)
+            points.append({"positions": self.positions[i].tolist(),
+                           "velocities": self.velocities[i].tolist(),
+                           "accelerations": self.accelerations[i].tolist(), "effort": [],
+                           "time_from_start": {"sec": sec, "nanosec": nsec}})
+        return {"header": {"stamp": {"sec": 0, "nanosec": 0}, "frame_id": ""},
+                "joint_names": list(self.joint_names), "points": points}
 
 
 def write_episode(
@@ -42,6 +96,7 @@ def write_episode(
     pose_topic: str = DEFAULT_POSE_TOPIC,
     frame_id: str = "world",
     metadata: Mapping[str, Mapping[str, str]] | None = None,
+    trajectories: Sequence[TrajectoryMessage] = (),
 ) -> Path:
     """Write one episode as an MCAP file, atomically.
 
@@ -54,6 +109,8 @@ def write_episode(
         poses: optional end-effector poses, shape ``(T, 7)`` as ``x, y, z, qx, qy, qz, qw``,
             written as ``foxglove.PoseInFrame`` JSON on ``pose_topic`` at the same times.
         metadata: MCAP metadata records, name -> string map (e.g. ``ordirl.proposal``).
+        trajectories: ``JointTrajectory`` messages (one per controller), each written once on
+            its topic at the first log time.
 
     Returns:
         The written path.
@@ -80,6 +137,13 @@ def write_episode(
                 pose_schema = raw.register_schema(FOXGLOVE_POSE_SCHEMA, JSONSCHEMA_ENCODING,
                                                   foxglove_pose_schema_bytes())
                 pose_channel = raw.register_channel(pose_topic, JSON_ENCODING, pose_schema)
+            if trajectories:
+                traj_schema = writer.register_msgdef(JOINT_TRAJECTORY_SCHEMA,
+                                                     JOINT_TRAJECTORY_MSGDEF)
+                t0 = int(t_ns[0])
+                for traj in trajectories:
+                    writer.write_message(traj.topic, traj_schema, traj.to_ros(), log_time=t0,
+                                         publish_time=t0, sequence=0)
             for i, t in enumerate(t_ns.tolist()):
                 sec, nsec = _stamp(t)
                 msg = {

@@ -1,6 +1,8 @@
 """Message definitions we write: ROS 2 ``.msg`` text (for CDR) and Foxglove JSON schemas.
 
-The ROS 2 text uses the concatenated form that rosbag2 stores in MCAP schema records.
+The ROS 2 text uses the concatenated form that rosbag2 stores in MCAP schema records: the
+top-level ``.msg`` (field lines of ROS 2's ``sensor_msgs`` / ``trajectory_msgs``, comments left
+out), then each dependency after a separator line and ``MSG: package/Type``.
 """
 
 from __future__ import annotations
@@ -22,6 +24,33 @@ builtin_interfaces/Time stamp
 string frame_id
 {_SEP}
 MSG: builtin_interfaces/Time
+int32 sec
+uint32 nanosec
+"""
+
+
+# trajectory_msgs/msg/JointTrajectory and JointTrajectoryPoint (ROS 2 Humble ... Rolling), with
+# builtin_interfaces/Duration for time_from_start: what joint_trajectory_controller consumes.
+JOINT_TRAJECTORY_MSGDEF = f"""std_msgs/Header header
+string[] joint_names
+JointTrajectoryPoint[] points
+{_SEP}
+MSG: std_msgs/Header
+builtin_interfaces/Time stamp
+string frame_id
+{_SEP}
+MSG: builtin_interfaces/Time
+int32 sec
+uint32 nanosec
+{_SEP}
+MSG: trajectory_msgs/JointTrajectoryPoint
+float64[] positions
+float64[] velocities
+float64[] accelerations
+float64[] effort
+builtin_interfaces/Duration time_from_start
+{_SEP}
+MSG: builtin_interfaces/Duration
 int32 sec
 uint32 nanosec
 """

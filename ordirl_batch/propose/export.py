@@ -1,5 +1,14 @@
-"""Writing one proposal batch: ``proposals/iter_XXX/`` with the MCAPs, ``manifest.json`` and
-``labels_template.csv``, built in a temp folder and renamed into place (never overwritten)."""
+"""Writing one proposal batch: ``proposals/iter_XXX/`` with the MCAPs, a CSV per proposal,
+``manifest.json`` and ``labels_template.csv``, built in a temp folder and renamed into place
+(never overwritten).
+
+Each proposal MCAP holds the JointState path on the campaign's topic (what the robot reports,
+read back by ``ordirl ingest`` and ``ordirl sim execute``) and, for a joint campaign, one
+``trajectory_msgs/msg/JointTrajectory`` per controller (what ros2_control's
+``joint_trajectory_controller`` executes): :func:`controller_layout` maps each controller topic
+to its joints, one topic for a single arm. The CSV (``time_s`` and one position column per
+joint) is for robots without ROS.
+"""
 
 from __future__ import annotations
 
@@ -15,6 +24,7 @@ import numpy as np
 from ordirl_batch import atomic
 from ordirl_batch.campaign import Campaign, Manifest
 from ordirl_batch.constants import (
+    DEFAULT_CONTROLLER_TOPIC,
     FOXGLOVE_POSE_SCHEMA,
     JOINT_STATE_SCHEMA,
     LABELS_TEMPLATE_FILE,
@@ -23,7 +33,8 @@ from ordirl_batch.constants import (
     PROPOSAL_METADATA,
 )
 from ordirl_batch.errors import CampaignError
-from ordirl_batch.io.mcap_writer import write_episode
+from ordirl_batch.io.mcap_writer import TrajectoryMessage, write_episode
+from ordirl_batch.propose.motion import Motion
 from ordirl_batch.propose.record import ProposalRecord
 from ordirl_batch.schemas import validate
 
@@ -47,11 +58,48 @@ def labels_template(episode_ids: Sequence[str]) -> str:
     return buf.getvalue()
 
 
-def _write_mcap(path: Path, t_ns: np.ndarray, Y: np.ndarray, manifest: Manifest,
-                record: ProposalRecord) -> None:
+def controller_layout(manifest: Manifest,
+                      controller_topic: str = DEFAULT_CONTROLLER_TOPIC) -> dict[str, list[str]]:
+    """Controller command topic -> the joints it drives, in the campaign's channel order.
+
+    One controller for all joints today; a campaign recorded over several topics (one per arm)
+    maps to one controller per arm here. A pose campaign has no joints: no controller.
+    """
+    if manifest.schema_name != JOINT_STATE_SCHEMA:
+        return {}
+    return {controller_topic: list(manifest.channels)}
+
+
+def trajectory_messages(motion: Motion, channels: Sequence[str],
+                        controllers: dict[str, list[str]]) -> list[TrajectoryMessage]:
+    """One ``JointTrajectory`` per controller, its columns picked from the motion by name."""
+    out = []
+    for topic, joints in controllers.items():
+        cols = [list(channels).index(j) for j in joints]
+        out.append(TrajectoryMessage(topic, tuple(joints), motion.t_ns - motion.t_ns[0],
+                                     motion.positions[:, cols], motion.velocities[:, cols],
+                                     motion.accelerations[:, cols]))
+    return out
+
+
+def motion_csv(motion: Motion, channels: Sequence[str]) -> str:
+    """``time_s`` then one position column per channel, one row per sample."""
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(["time_s", *channels])
+    for t, row in zip(motion.t_ns.tolist(), motion.positions.tolist(), strict=True):
+        w.writerow([f"{t * 1e-9:.9f}", *(repr(float(v)) for v in row)])
+    return buf.getvalue()
+
+
+def _write_mcap(path: Path, motion: Motion, manifest: Manifest, record: ProposalRecord,
+                controllers: dict[str, list[str]]) -> None:
     meta = {PROPOSAL_METADATA: record.to_metadata()}
+    t_ns, Y = motion.t_ns, motion.positions
     if manifest.schema_name == JOINT_STATE_SCHEMA:
-        write_episode(path, t_ns, Y, manifest.channels, joint_topic=manifest.topic, metadata=meta)
+        write_episode(path, t_ns, Y, manifest.channels, joint_topic=manifest.topic, metadata=meta,
+                      velocities=motion.velocities,
+                      trajectories=trajectory_messages(motion, manifest.channels, controllers))
     else:  # FOXGLOVE_POSE_SCHEMA (check_writable)
         poses = Y.copy()
         q = poses[:, 3:7]
@@ -69,17 +117,22 @@ def check_writable(campaign: Campaign, manifest: Manifest) -> None:
 
 
 def write_iteration(campaign: Campaign, manifest: Manifest, iteration: int,
-                    t_ns: np.ndarray, Y: np.ndarray, records: Sequence[ProposalRecord],
-                    batch_manifest: dict[str, Any], model_dir: Path | None = None) -> Path:
+                    motions: Sequence[Motion], records: Sequence[ProposalRecord],
+                    batch_manifest: dict[str, Any], model_dir: Path | None = None,
+                    controllers: dict[str, list[str]] | None = None) -> Path:
     """Write ``proposals/iter_XXX/`` complete or not at all; refuse an existing folder.
 
     Args:
-        Y: trajectories ``(n, T, d)``, one per record.
+        motions: one per record (times, positions, velocities, accelerations).
         batch_manifest: the folder's ``manifest.json`` (checked against
             ``schemas/proposals.schema.json``).
         model_dir: the saved model that proposed the batch, copied to ``iter_XXX/model`` so the
             batch can be explained (``ordirl view``) after later fits replace ``model/``.
+        controllers: controller topic -> joints (default :func:`controller_layout`).
     """
+    if len(motions) != len(records):
+        raise CampaignError(f"{len(motions)} motions for {len(records)} proposal records")
+    controllers = controller_layout(manifest) if controllers is None else controllers
     check_writable(campaign, manifest)
     target = campaign.iteration_dir(iteration)
     if target.exists():
@@ -87,8 +140,10 @@ def write_iteration(campaign: Campaign, manifest: Manifest, iteration: int,
     validate(batch_manifest, "proposals", target / MANIFEST_FILE)
     try:
         with atomic.atomic_dir(target, replace=False) as tmp:
-            for i, rec in enumerate(records):
-                _write_mcap(tmp / f"{rec.episode_id}.mcap", t_ns, Y[i], manifest, rec)
+            for motion, rec in zip(motions, records, strict=True):
+                _write_mcap(tmp / f"{rec.episode_id}.mcap", motion, manifest, rec, controllers)
+                atomic.write_text(tmp / f"{rec.episode_id}.csv",
+                                  motion_csv(motion, manifest.channels))
             atomic.write_json(tmp / MANIFEST_FILE, batch_manifest)
             atomic.write_text(tmp / LABELS_TEMPLATE_FILE,
                               labels_template([r.episode_id for r in records]))

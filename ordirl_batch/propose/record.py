@@ -1,7 +1,8 @@
 """The ``ordirl.proposal`` MCAP metadata record (``schemas/proposal_record.schema.json``).
 
 MCAP metadata maps strings to strings, so numbers are written as ``repr`` of floats, ``z`` as a
-JSON list and ``clipped`` as ``"true"``/``"false"``. :func:`parse_proposal_record` is the reader's
+JSON list, ``clipped`` as ``"true"``/``"false"`` and ``joint_limits`` (the position, velocity and
+acceleration limits the motion was planned against, ``JointLimits.to_json``) as a JSON object. :func:`parse_proposal_record` is the reader's
 side (``ordirl ingest`` needs only ``iteration``).
 """
 
@@ -10,6 +11,7 @@ from __future__ import annotations
 import json
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 from pathlib import Path
 
 from ordirl_batch.errors import McapInputError, OrdirlError
@@ -43,6 +45,8 @@ class ProposalRecord:
     seed: int | None = None
     clipped_channels: tuple[str, ...] = ()
     limits: str | None = None
+    time_scale: float | None = None  # the uniform slow-down applied (1: none)
+    joint_limits: Mapping[str, Any] | None = None
 
     def to_metadata(self) -> dict[str, str]:
         """The string map written into the MCAP (validated against the schema)."""
@@ -68,6 +72,10 @@ class ProposalRecord:
             out["seed"] = str(self.seed)
         if self.limits is not None:
             out["limits"] = self.limits
+        if self.time_scale is not None:
+            out["time_scale"] = repr(float(self.time_scale))
+        if self.joint_limits is not None:
+            out["joint_limits"] = json.dumps(self.joint_limits)
         validate(out, "proposal_record")
         return out
 
@@ -91,6 +99,12 @@ def parse_proposal_record(record: Mapping[str, str],
         channels: Sequence[str] = json.loads(record.get("clipped_channels", "[]"))
         field = "lambda"
         lam = float(record["lambda"]) if record.get("lambda") else None
+        field = "time_scale"
+        scale = float(record["time_scale"]) if "time_scale" in record else None
+        field = "joint_limits"
+        table = json.loads(record["joint_limits"]) if "joint_limits" in record else None
+        if table is not None and not isinstance(table, dict):
+            raise ValueError("not a JSON object")
     except (TypeError, ValueError) as e:
         raise McapInputError(f"ordirl.proposal record, field {field}: {e}", source) from None
     return ProposalRecord(
@@ -100,4 +114,4 @@ def parse_proposal_record(record: Mapping[str, str],
         believed_tier=int(record["believed_tier"]) if "believed_tier" in record else None,
         lambda_=lam, seed=int(record["seed"]) if "seed" in record else None,
         clipped_channels=tuple(str(c) for c in channels), limits=record.get("limits"),
-        **values)
+        time_scale=scale, joint_limits=table, **values)
