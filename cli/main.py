@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import typer
 
-from cli import demo, fit, ingest, propose, sim, status, view
+from cli import check, demo, fit, ingest, propose, sim, status, view
 
 app = typer.Typer(
     name="ordirl",
@@ -22,6 +22,7 @@ app = typer.Typer(
 app.command("ingest")(ingest.ingest_command)
 app.command("fit")(fit.fit_command)
 app.command("propose")(propose.propose_command)
+app.command("check")(check.check_command)
 app.command("status")(status.status_command)
 app.command("view")(view.view_command)
 app.add_typer(sim.app, name="sim")

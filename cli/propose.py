@@ -18,27 +18,69 @@ Lambda = Annotated[float | None, typer.Option(
                      f"default {LAMBDA_HELP_DEFAULT}).")]
 N = Annotated[int, typer.Option("--n", help="Proposals in the batch.")]
 Seed = Annotated[int, typer.Option("--seed", help="Random seed (same seed, same batch).")]
-Urdf = Annotated[Path | None, typer.Option("--urdf", help="URDF with the joint limits.")]
+Urdf = Annotated[Path | None, typer.Option(
+    "--urdf", help="URDF with the joint limits (<limit lower upper velocity>).")]
+ControllerTopic = Annotated[list[str] | None, typer.Option(
+    "--controller-topic", help="JointTrajectory topic (default "
+    "/joint_trajectory_controller/joint_trajectory); once per recorded topic on a multi-arm "
+    "campaign, in the campaign's topic order.")]
+StrictLimits = Annotated[bool, typer.Option(
+    "--strict-limits", help="Refuse a proposal that would have to be slowed down or clipped.")]
+MaxVelocity = Annotated[list[str] | None, typer.Option(
+    "--max-velocity", help="Velocity limit, all joints (V) or one (JOINT=V); repeatable; wins "
+    "over the URDF.")]
+MaxAcceleration = Annotated[list[str] | None, typer.Option(
+    "--max-acceleration", help="Acceleration limit, all joints (A) or one (JOINT=A); "
+    "repeatable. Default: the demonstrations' peak times --demo-margin.")]
+PositionLimit = Annotated[list[str] | None, typer.Option(
+    "--position-limit", help="Position limits of one joint, JOINT=LOWER:UPPER; repeatable.")]
+DemoMargin = Annotated[float, typer.Option(
+    "--demo-margin", help="Factor on the demonstrations' peak velocity / acceleration for a "
+    "limit neither the URDF nor an option gives.")]
+StartTolerance = Annotated[float, typer.Option(
+    "--start-tolerance", help="Warn when a proposal starts farther than this (joint units) "
+    "from every demonstration's start.")]
+DEMO_MARGIN_HELP_DEFAULT = 1.2  # = propose.limits.DEFAULT_DEMO_MARGIN (--help stays torch-free)
+START_TOLERANCE_HELP_DEFAULT = 0.05  # = propose.preflight.DEFAULT_START_TOLERANCE
 
 
 @handles_errors
 def propose_command(campaign: CampaignDir = Path("campaign"), mode: Mode = "exploit",
                     kappa: Kappa = None, lambda_: Lambda = None, n: N = 5, seed: Seed = 0,
-                    urdf: Urdf = None) -> None:
-    """Choose --n latent points by UCB, decode them to trajectories and write them as MCAP."""
+                    urdf: Urdf = None, controller_topic: ControllerTopic = None,
+                    strict_limits: StrictLimits = False, max_velocity: MaxVelocity = None,
+                    max_acceleration: MaxAcceleration = None,
+                    position_limit: PositionLimit = None,
+                    demo_margin: DemoMargin = DEMO_MARGIN_HELP_DEFAULT,
+                    start_tolerance: StartTolerance = START_TOLERANCE_HELP_DEFAULT) -> None:
+    """Choose --n latent points by UCB, decode them to trajectories and write them as MCAP.
+
+    Each proposal is a JointState bag, a JointTrajectory for joint_trajectory_controller and a
+    CSV, slowed down uniformly where a velocity or acceleration limit would be exceeded; its
+    pre-flight report is printed and stored in the batch manifest.
+    """
     import torch
 
     from ordirl_batch.errors import InputDataError
     from ordirl_batch.propose.config import DEFAULT_LAMBDA, ProposeConfig
+    from ordirl_batch.propose.limits import LimitOptions, parse_positions, parse_values
+    from ordirl_batch.propose.motion import ExecutionOptions
     from ordirl_batch.propose.stage import propose
 
     torch.set_num_threads(1)  # small matrices: threads only add overhead
     if lambda_ is not None and mode != "explore":
         raise InputDataError(f"--lambda {lambda_} applies to --mode explore only "
                              f"(the variable kappa of Eq. 8), not --mode {mode}")
+    limits = LimitOptions(max_velocity=parse_values(max_velocity or [], "--max-velocity"),
+                          max_acceleration=parse_values(max_acceleration or [],
+                                                        "--max-acceleration"),
+                          position=parse_positions(position_limit or []),
+                          demo_margin=demo_margin)
+    execution = ExecutionOptions(controller_topics=tuple(controller_topic or ()), limits=limits,
+                                 strict=strict_limits, start_tolerance=start_tolerance)
     config = ProposeConfig(mode=mode, kappa=kappa,
                            lambda_=DEFAULT_LAMBDA if lambda_ is None else lambda_, n=n,
-                           seed=seed, urdf=urdf)
+                           seed=seed, urdf=urdf, execution=execution)
     report = propose(campaign, config)
     out.print(f"iteration {report.iteration} ({report.mode}): {len(report.proposals)} proposals "
               f"in {report.directory} ({report.elapsed_s:.1f} s)", soft_wrap=True)
@@ -48,5 +90,10 @@ def propose_command(campaign: CampaignDir = Path("campaign"), mode: Mode = "expl
         out.print(f"  {p.episode_id}  z=({z})  mu={p.mu:.3f}  sigma={p.sigma:.3f}  "
                   f"kappa={p.kappa:.2f}  ucb={p.ucb:.3f}  likely {p.believed_tier}{flag}",
                   soft_wrap=True)
+    out.print("pre-flight (peak per joint, share of its limit; ! within 10% of it):",
+              soft_wrap=True)
+    for p in report.proposals:
+        for line in p.preflight.lines() if p.preflight is not None else ():
+            out.print(f"  {line}", soft_wrap=True, markup=False)
     out.print(f"joint limits: {report.limits_source}; fill in {report.labels_template} after "
               f"the runs, then `ordirl ingest`", soft_wrap=True)

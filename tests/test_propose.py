@@ -16,6 +16,7 @@ from ordirl_batch.io.mcap_reader import read_episode
 from ordirl_batch.propose.decode import Timing
 from ordirl_batch.propose.export import next_iteration, write_iteration
 from ordirl_batch.propose.limits import JointLimits, from_urdf
+from ordirl_batch.propose.motion import Motion
 from ordirl_batch.propose.record import ProposalRecord, episode_id, parse_proposal_record
 
 JOINTS = ("j1", "j2")
@@ -74,6 +75,13 @@ def test_timing_steps_and_times():
     assert ns.shape == (201,) and ns[0] == 0 and ns[-1] == 2_000_000_000
 
 
+def motions(t_ns, Y):
+    """Motions with the given positions (``Y (n, T, d)``) and zero derivatives."""
+    d = Y.shape[2]
+    return [Motion(t_ns, y, np.zeros_like(y), np.zeros_like(y), 1.0, np.zeros(d, dtype=bool),
+                   np.zeros(d), np.zeros(d)) for y in Y]
+
+
 @pytest.fixture
 def campaign(tmp_path):
     camp = Campaign(tmp_path / "camp")
@@ -105,10 +113,12 @@ def test_iteration_folder_round_trips_through_the_reader_and_is_never_overwritte
     rng = np.random.default_rng(0)
     Y = rng.normal(size=(2, timing.n_steps, 2))
     recs = [record(0), record(1)]
-    folder = write_iteration(camp, manifest, 1, timing.t_ns(), Y, recs, batch_manifest(1, recs))
+    folder = write_iteration(camp, manifest, 1, motions(timing.t_ns(), Y), recs,
+                             batch_manifest(1, recs))
     assert folder == camp.root / "proposals" / "iter_001"
     assert sorted(p.name for p in folder.iterdir()) == [
-        "it001_p00.mcap", "it001_p01.mcap", "labels_template.csv", "manifest.json"]
+        "it001_p00.csv", "it001_p00.mcap", "it001_p01.csv", "it001_p01.mcap",
+        "labels_template.csv", "manifest.json"]
     for i, rec in enumerate(recs):
         ep = read_episode(folder / f"{rec.episode_id}.mcap")
         assert ep.topic == "/joint_states" and ep.schema_name == JOINT_STATE_SCHEMA
@@ -116,12 +126,17 @@ def test_iteration_folder_round_trips_through_the_reader_and_is_never_overwritte
         np.testing.assert_array_equal(ep.positions, Y[i])
         np.testing.assert_allclose(ep.t, np.arange(timing.n_steps) / 100.0, atol=1e-9)
         assert parse_proposal_record(ep.metadata[PROPOSAL_METADATA]) == rec
+        table = list(csv.reader((folder / f"{rec.episode_id}.csv").open()))
+        assert table[0] == ["time_s", *JOINTS]
+        np.testing.assert_array_equal(np.array(table[1:], dtype=float)[:, 1:], Y[i])
+        np.testing.assert_allclose(np.array(table[1:], dtype=float)[:, 0], ep.t, atol=1e-9)
     rows = list(csv.DictReader((folder / "labels_template.csv").open()))
     assert [r["episode_id"] for r in rows] == ["it001_p00", "it001_p01"]
     assert all(r["tier"] == "" for r in rows)
     before = {p.name: p.read_bytes() for p in folder.iterdir()}
     with pytest.raises(CampaignError, match="never overwritten"):
-        write_iteration(camp, manifest, 1, timing.t_ns(), Y * 2, recs, batch_manifest(1, recs))
+        write_iteration(camp, manifest, 1, motions(timing.t_ns(), Y * 2), recs,
+                        batch_manifest(1, recs))
     assert {p.name: p.read_bytes() for p in folder.iterdir()} == before
     assert next_iteration(camp, manifest) == 2  # the folder counts even if the manifest lags
     assert next_iteration(camp, manifest.replace(iteration=4)) == 5
@@ -132,8 +147,8 @@ def test_bad_batch_manifest_writes_nothing(campaign):
     recs = [record(0)]
     bad = batch_manifest(1, recs) | {"mode": "greedy"}
     with pytest.raises(OrdirlError, match="mode"):
-        write_iteration(camp, manifest, 1, Timing(100.0, 0.1).t_ns(),
-                        np.zeros((1, 11, 2)), recs, bad)
+        write_iteration(camp, manifest, 1, motions(Timing(100.0, 0.1).t_ns(),
+                                                   np.zeros((1, 11, 2))), recs, bad)
     assert not (camp.root / "proposals" / "iter_001").exists()
 
 
@@ -151,7 +166,7 @@ def test_pose_campaign_proposals_are_poses_on_the_campaign_topic(tmp_path):
     recs = [record(0)]
     bm = batch_manifest(1, recs) | {"topic": "/ee_pose", "schema_name": FOXGLOVE_POSE_SCHEMA,
                                     "channels": list(POSE_CHANNELS)}
-    folder = write_iteration(camp, manifest, 1, timing.t_ns(), Y, recs, bm)
+    folder = write_iteration(camp, manifest, 1, motions(timing.t_ns(), Y), recs, bm)
     ep = read_episode(folder / "it001_p00.mcap", "/ee_pose")
     assert ep.schema_name == FOXGLOVE_POSE_SCHEMA and ep.channels == POSE_CHANNELS
     np.testing.assert_allclose(ep.positions[:, 0], Y[0, :, 0], atol=1e-12)
@@ -166,6 +181,7 @@ def test_unsupported_schema_is_refused_before_writing(tmp_path):
     camp.write_manifest(manifest)
     recs = [record(0)]
     with pytest.raises(CampaignError, match="schema_name"):
-        write_iteration(camp, manifest, 1, Timing(100.0, 0.1).t_ns(), np.zeros((1, 11, 2)),
+        write_iteration(camp, manifest, 1, motions(Timing(100.0, 0.1).t_ns(),
+                                                   np.zeros((1, 11, 2))),
                         recs, batch_manifest(1, recs))
     assert not camp.proposals_dir.exists()

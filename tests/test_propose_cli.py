@@ -63,7 +63,8 @@ def loop(tmp_path_factory, sample_logs_dir):
 def test_first_batch_files_records_and_iteration(loop):
     camp = loop["camp"]
     it1 = camp.iteration_dir(1)
-    assert sorted(loop["it1_digest"]) == ["it001_p00.mcap", "it001_p01.mcap", "it001_p02.mcap",
+    assert sorted(loop["it1_digest"]) == ["it001_p00.csv", "it001_p00.mcap", "it001_p01.csv",
+                                          "it001_p01.mcap", "it001_p02.csv", "it001_p02.mcap",
                                           "labels_template.csv", "manifest.json",
                                           "model/gplvm.pt", "model/latent.pt",
                                           "model/metadata.json", "model/reward.pt"]

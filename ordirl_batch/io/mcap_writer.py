@@ -39,6 +39,16 @@ def _stamp(t_ns: int) -> tuple[int, int]:
 
 
 @dataclass(frozen=True)
+class JointStateTopic:
+    """One JointState topic of a file: its ``name`` field and its columns of ``positions``
+    (several on a bimanual rig, one per arm)."""
+
+    topic: str
+    names: tuple[str, ...]
+    columns: tuple[int, ...]
+
+
+@dataclass(frozen=True)
 class TrajectoryMessage:
     """One ``trajectory_msgs/msg/JointTrajectory`` with one point per sample.
 
@@ -97,6 +107,7 @@ def write_episode(
     frame_id: str = "world",
     metadata: Mapping[str, Mapping[str, str]] | None = None,
     trajectories: Sequence[TrajectoryMessage] = (),
+    joint_topics: Sequence[JointStateTopic] | None = None,
 ) -> Path:
     """Write one episode as an MCAP file, atomically.
 
@@ -111,6 +122,9 @@ def write_episode(
         metadata: MCAP metadata records, name -> string map (e.g. ``ordirl.proposal``).
         trajectories: ``JointTrajectory`` messages (one per controller), each written once on
             its topic at the first log time.
+        joint_topics: split the columns over several JointState topics (default: one topic,
+            ``joint_topic``, with every column named by ``joint_names``); a topic's ``names`` may
+            be empty (a driver that leaves the name array empty).
 
     Returns:
         The written path.
@@ -125,7 +139,13 @@ def write_episode(
             f"{len(joint_names)} joint names for {positions.shape[1]} columns", path)
     if poses is not None and np.asarray(poses).shape != (t_ns.shape[0], 7):
         raise InputDataError(f"poses must be (T, 7), got {np.asarray(poses).shape}", path)
-    names = [str(n) for n in joint_names]
+    if joint_topics is None:
+        joint_topics = [JointStateTopic(joint_topic, tuple(str(n) for n in joint_names),
+                                        tuple(range(positions.shape[1])))]
+    for jt in joint_topics:
+        if jt.names and len(jt.names) != len(jt.columns):
+            raise InputDataError(f"topic {jt.topic}: {len(jt.names)} names for "
+                                 f"{len(jt.columns)} columns", path)
 
     def _write(tmp: Path) -> None:
         with open(tmp, "wb") as f, Ros2Writer(f) as writer:
@@ -146,15 +166,18 @@ def write_episode(
                                          publish_time=t0, sequence=0)
             for i, t in enumerate(t_ns.tolist()):
                 sec, nsec = _stamp(t)
-                msg = {
-                    "header": {"stamp": {"sec": sec, "nanosec": nsec}, "frame_id": ""},
-                    "name": names,
-                    "position": positions[i].tolist(),
-                    "velocity": [] if velocities is None else np.asarray(velocities[i]).tolist(),
-                    "effort": [],
-                }
-                writer.write_message(joint_topic, schema, msg, log_time=t, publish_time=t,
-                                     sequence=i)
+                for jt in joint_topics:
+                    cols = list(jt.columns)
+                    msg = {
+                        "header": {"stamp": {"sec": sec, "nanosec": nsec}, "frame_id": ""},
+                        "name": list(jt.names),
+                        "position": positions[i, cols].tolist(),
+                        "velocity": ([] if velocities is None
+                                     else np.asarray(velocities[i])[cols].tolist()),
+                        "effort": [],
+                    }
+                    writer.write_message(jt.topic, schema, msg, log_time=t, publish_time=t,
+                                         sequence=i)
                 if pose_channel is not None:
                     p = poses[i]
                     pose_msg = {

@@ -11,6 +11,8 @@ from ordirl_batch.acquisition.box import DEFAULT_MARGIN
 from ordirl_batch.acquisition.ucb import UcbOptions
 from ordirl_batch.constants import DEFAULT_BATCH_SIZE, EXPLOIT_KAPPA
 from ordirl_batch.errors import InputDataError
+from ordirl_batch.propose.motion import ExecutionOptions
+from ordirl_batch.propose.preflight import Preflight
 
 # Eq. (8)'s interval width as a share of the search box span; the paper asks for (0, 0.5).
 # benchmarks/propose.py --part toy (Sec. IV-A task, 20 demos, two explore batches of 5, 10 seeds):
@@ -35,6 +37,8 @@ class ProposeConfig:
         margin: search box margin, share of the data's latent span per side.
         ucb: maximiser options.
         progress: show a progress bar on stderr.
+        execution: controller topics, velocity / acceleration / position limits, strictness
+            (``propose.motion.ExecutionOptions``).
     """
 
     mode: str = "exploit"
@@ -46,6 +50,7 @@ class ProposeConfig:
     margin: float = DEFAULT_MARGIN
     ucb: UcbOptions = field(default_factory=UcbOptions)
     progress: bool = True
+    execution: ExecutionOptions = field(default_factory=ExecutionOptions)
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
@@ -90,6 +95,7 @@ class ProposalSummary:
     ucb: float
     believed_tier: str
     clipped: bool
+    preflight: Preflight | None = None
 
 
 @dataclass(frozen=True)

@@ -16,10 +16,12 @@ import csv
 import io
 import shutil
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+import polars as pl
 
 from ordirl_batch import atomic
 from ordirl_batch.campaign import Campaign, Manifest
@@ -33,8 +35,11 @@ from ordirl_batch.constants import (
     PROPOSAL_METADATA,
 )
 from ordirl_batch.errors import CampaignError
-from ordirl_batch.io.mcap_writer import TrajectoryMessage, write_episode
-from ordirl_batch.propose.motion import Motion
+from ordirl_batch.io.mcap_writer import JointStateTopic, TrajectoryMessage, write_episode
+from ordirl_batch.propose import preflight
+from ordirl_batch.propose.decode import Timing
+from ordirl_batch.propose.limits import JointLimits
+from ordirl_batch.propose.motion import ExecutionOptions, Motion, check_strict, plan
 from ordirl_batch.propose.record import ProposalRecord
 from ordirl_batch.schemas import validate
 
@@ -59,26 +64,61 @@ def labels_template(episode_ids: Sequence[str]) -> str:
 
 
 def controller_layout(manifest: Manifest,
-                      controller_topic: str = DEFAULT_CONTROLLER_TOPIC) -> dict[str, list[str]]:
-    """Controller command topic -> the joints it drives, in the campaign's channel order.
+                      controller_topics: Sequence[str] = ()) -> dict[str, list[str]]:
+    """Controller command topic -> the campaign channels it drives, one per recorded topic.
 
-    One controller for all joints today; a campaign recorded over several topics (one per arm)
-    maps to one controller per arm here. A pose campaign has no joints: no controller.
+    ``controller_topics`` gives one topic per entry of ``manifest.layout`` (one arm each), in
+    order. Left out: ``DEFAULT_CONTROLLER_TOPIC`` for a single arm; for several, the default
+    controller's name in each arm's namespace (``/left/joint_states`` ->
+    ``/left/joint_trajectory_controller/joint_trajectory``). A pose campaign has no joints and
+    no controller.
     """
     if manifest.schema_name != JOINT_STATE_SCHEMA:
         return {}
-    return {controller_topic: list(manifest.channels)}
+    layout = manifest.layout
+    topics = list(controller_topics)
+    if not topics:
+        if len(layout) == 1:
+            topics = [DEFAULT_CONTROLLER_TOPIC]
+        else:
+            spaces = [e.topic.rstrip("/").rpartition("/")[0] for e in layout]
+            topics = [f"{ns}{DEFAULT_CONTROLLER_TOPIC}" for ns in spaces]
+    if len(topics) != len(layout):
+        raise CampaignError(f"{len(topics)} --controller-topic for {len(layout)} recorded topics "
+                            f"({', '.join(e.topic for e in layout)}): give one per topic, in "
+                            f"that order")
+    if len(set(topics)) != len(topics):
+        raise CampaignError(f"controller topics {topics} are not distinct (one per arm): give "
+                            f"--controller-topic once per recorded topic")
+    return {t: list(e.channels) for t, e in zip(topics, layout, strict=True)}
 
 
-def trajectory_messages(motion: Motion, channels: Sequence[str],
+def joint_state_topics(manifest: Manifest) -> list[JointStateTopic]:
+    """The JointState topics a proposal is written on: those the demonstrations were read from,
+    with their ``name`` fields as recorded, so that ``ordirl ingest`` reads a proposal as it
+    read the demonstrations."""
+    out = []
+    for entry in manifest.layout:
+        cols = manifest.columns(entry)
+        out.append(JointStateTopic(entry.topic, tuple(entry.names),
+                                   tuple(range(cols.start, cols.stop))))
+    return out
+
+
+def trajectory_messages(motion: Motion, manifest: Manifest,
                         controllers: dict[str, list[str]]) -> list[TrajectoryMessage]:
-    """One ``JointTrajectory`` per controller, its columns picked from the motion by name."""
+    """One ``JointTrajectory`` per controller, its columns picked from the motion by channel;
+    ``joint_names`` are the names in the recorded messages (the campaign channels if the
+    recordings had none)."""
+    channels = list(manifest.channels)
+    names = {c: n for e in manifest.layout for c, n in zip(e.channels, e.names or e.channels,
+                                                             strict=True)}
     out = []
     for topic, joints in controllers.items():
-        cols = [list(channels).index(j) for j in joints]
-        out.append(TrajectoryMessage(topic, tuple(joints), motion.t_ns - motion.t_ns[0],
-                                     motion.positions[:, cols], motion.velocities[:, cols],
-                                     motion.accelerations[:, cols]))
+        cols = [channels.index(j) for j in joints]
+        out.append(TrajectoryMessage(topic, tuple(names[j] for j in joints),
+                                     motion.t_ns - motion.t_ns[0], motion.positions[:, cols],
+                                     motion.velocities[:, cols], motion.accelerations[:, cols]))
     return out
 
 
@@ -97,15 +137,47 @@ def _write_mcap(path: Path, motion: Motion, manifest: Manifest, record: Proposal
     meta = {PROPOSAL_METADATA: record.to_metadata()}
     t_ns, Y = motion.t_ns, motion.positions
     if manifest.schema_name == JOINT_STATE_SCHEMA:
-        write_episode(path, t_ns, Y, manifest.channels, joint_topic=manifest.topic, metadata=meta,
-                      velocities=motion.velocities,
-                      trajectories=trajectory_messages(motion, manifest.channels, controllers))
+        write_episode(path, t_ns, Y, manifest.channels, metadata=meta,
+                      velocities=motion.velocities, joint_topics=joint_state_topics(manifest),
+                      trajectories=trajectory_messages(motion, manifest, controllers))
     else:  # FOXGLOVE_POSE_SCHEMA (check_writable)
         poses = Y.copy()
         q = poses[:, 3:7]
         poses[:, 3:7] = q / np.maximum(np.linalg.norm(q, axis=1, keepdims=True), 1e-12)
         write_episode(path, t_ns, Y, manifest.channels, joint_topic=POSE_SIDE_TOPIC,
                       poses=poses, pose_topic=manifest.topic, metadata=meta)
+
+
+@dataclass(frozen=True)
+class Executable:
+    """One proposal made executable: its motion and its pre-flight report."""
+
+    motion: Motion
+    preflight: preflight.Preflight
+
+
+def make_executable(episode_ids: Sequence[str], W: np.ndarray, manifest: Manifest,
+                    df: pl.DataFrame, timing: Timing, limits: JointLimits,
+                    options: ExecutionOptions) -> list[Executable]:
+    """Weights ``W (n, d * B)`` -> time-scaled, clipped motions and their pre-flight reports.
+
+    Under ``options.strict`` a proposal that would be slowed down or clipped is a
+    ``LimitError`` before anything is written.
+    """
+    channels = tuple(manifest.channels)
+    if options.strict:
+        for eid, w in zip(episode_ids, W, strict=True):
+            check_strict(eid, w, manifest.n_basis, channels, timing, limits)
+    demos = preflight.DemoSet.from_dataset(df, manifest.n_basis, manifest.n_dofs)
+    out = []
+    for eid, w in zip(episode_ids, W, strict=True):
+        m = plan(w, manifest.n_basis, manifest.n_dofs, timing, limits)
+        clipped = [c for c, flag in zip(channels, m.clipped, strict=True) if flag]
+        report = preflight.report(eid, channels, m.t_ns * 1e-9, m.positions, m.velocities,
+                                  m.accelerations, limits, m.time_scale, demos, clipped,
+                                  options.start_tolerance)
+        out.append(Executable(m, report))
+    return out
 
 
 def check_writable(campaign: Campaign, manifest: Manifest) -> None:

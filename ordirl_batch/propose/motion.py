@@ -20,7 +20,6 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ordirl_batch import promp
-from ordirl_batch.constants import DEFAULT_CONTROLLER_TOPIC
 from ordirl_batch.errors import InputDataError, LimitError
 from ordirl_batch.propose.decode import Timing
 from ordirl_batch.propose.limits import PEAK_GRID, JointLimits, LimitOptions
@@ -32,22 +31,26 @@ class ExecutionOptions:
     """How proposals are made executable (``ordirl propose`` options).
 
     Attributes:
-        controller_topic: the JointTrajectory topic (``--controller-topic``).
+        controller_topics: the JointTrajectory topic of each recorded topic's controller, in
+            the campaign's layout order (``--controller-topic``, once per arm); empty: the
+            default (``export.controller_layout``).
         limits: velocity / acceleration / position limits given as options.
         strict: refuse a proposal that would be slowed down or clipped (``--strict-limits``).
         start_tolerance: pre-flight warning when a proposal starts farther than this from every
             demonstration's start (joint units).
     """
 
-    controller_topic: str = DEFAULT_CONTROLLER_TOPIC
+    controller_topics: tuple[str, ...] = ()
     limits: LimitOptions = field(default_factory=LimitOptions)
     strict: bool = False
     start_tolerance: float = DEFAULT_START_TOLERANCE
 
     def __post_init__(self) -> None:
-        if not self.controller_topic.startswith("/") or " " in self.controller_topic:
-            raise InputDataError(f"--controller-topic must be an absolute ROS topic name, got "
-                                 f"{self.controller_topic!r}")
+        object.__setattr__(self, "controller_topics", tuple(self.controller_topics))
+        for topic in self.controller_topics:
+            if not topic.startswith("/") or any(c.isspace() for c in topic):
+                raise InputDataError(f"--controller-topic must be an absolute ROS topic name, "
+                                     f"got {topic!r}")
         if not (np.isfinite(self.start_tolerance) and self.start_tolerance >= 0):
             raise InputDataError(f"--start-tolerance must be >= 0, got {self.start_tolerance}")
 
@@ -126,14 +129,16 @@ def check_strict(episode_id: str, w: np.ndarray, n_basis: int, channels: tuple[s
                             else ("acceleration", share_a[j], limits.acceleration[j]))
         raise LimitError(f"--strict-limits: proposal {episode_id}, joint {channels[j]!r}: peak "
                          f"{kind} {share * lim:.4g} exceeds its limit {lim:.4g} "
-                         f"({limits.__getattribute__(kind + '_from')[j]}); it would be slowed "
+                         f"({getattr(limits, kind + '_from')[j]}); it would be slowed "
                          f"down by {k:.3f}x")
     Y = promp.trajectory(w, n_basis, d, n_steps=timing.n_steps)[0]
     below, above = Y < limits.lower - 1e-9, Y > limits.upper + 1e-9
     if below.any() or above.any():
         j = int(np.argmax((below | above).any(axis=0)))
-        side, bound, worst = (("below its lower", limits.lower[j], Y[:, j].min()) if below[:, j].any()
-                              else ("above its upper", limits.upper[j], Y[:, j].max()))
+        if below[:, j].any():
+            side, bound, worst = "below its lower", limits.lower[j], Y[:, j].min()
+        else:
+            side, bound, worst = "above its upper", limits.upper[j], Y[:, j].max()
         raise LimitError(f"--strict-limits: proposal {episode_id}, joint {channels[j]!r}: "
                          f"position {worst:.4g} {side} limit {bound:.4g} ({limits.source}); it "
                          f"would be clipped")

@@ -11,8 +11,8 @@ controller receives them) and the limits it was planned against, so that ``ordir
   a demonstration to its nearest other one); the weights are refitted from the positions;
 - warnings: a start more than ``start_tolerance`` from every demonstration's start (the robot must
   get there first), a proposal far outside the demonstrations, clipped joints, and a last point
-  that still moves (``joint_trajectory_controller`` refuses that unless
-  ``allow_nonzero_velocity_at_trajectory_end`` is set).
+  that still moves (``joint_trajectory_controller`` from Iron on refuses that unless
+  ``allow_nonzero_velocity_at_trajectory_end`` is true; ros2_controllers PR #834).
 """
 
 from __future__ import annotations
@@ -30,6 +30,7 @@ from ordirl_batch.propose.limits import JointLimits
 DEFAULT_START_TOLERANCE = 0.05  # joint units (rad or m): ~3 degrees
 FAR_FACTOR = 2.0  # warn beyond this many times the demonstrations' spread
 END_VELOCITY_TOL = 1e-2  # joint units / s at the last point
+REFIT_RIDGE = 1e-12
 NEAR_LIMIT = 0.9  # a share of a limit at or above this is "within 10% of the limit"
 
 
@@ -157,7 +158,9 @@ def report(episode_id: str, channels: Sequence[str], t_s: np.ndarray, positions:
     warnings = []
     nearest = dist = spread = offset = None
     if demos is not None:
-        w = promp.fit_weights(Y, demos.n_basis)[0]  # the executed path's weights, Eq. (9)
+        # The executed path's weights, Eq. (9); a near-zero ridge (the samples far outnumber the
+        # basis) so that a path in the basis span gets its own weights back, not shrunk ones.
+        w = promp.fit_weights(Y, demos.n_basis, ridge=REFIT_RIDGE)[0]
         d_all = _rms_distance(demos.W, w[None])
         i = int(np.argmin(d_all))
         nearest, dist, spread = demos.episode_ids[i], float(d_all[i]), demos.spread
@@ -178,13 +181,16 @@ def report(episode_id: str, channels: Sequence[str], t_s: np.ndarray, positions:
     end_v = float(np.abs(V[-1]).max())
     if end_v > END_VELOCITY_TOL:
         warnings.append(f"still moving at the last point ({end_v:.3g}/s): "
-                        f"joint_trajectory_controller needs "
-                        f"allow_nonzero_velocity_at_trajectory_end")
-    for j in joints:
-        for kind, share in (("velocity", j.velocity_share),
-                            ("acceleration", j.acceleration_share)):
-            if share is not None and share > 1 + 1e-9:
-                warnings.append(f"joint {j.name!r}: peak {kind} {100 * share:.0f}% of its limit")
+                        f"joint_trajectory_controller (Iron and later) refuses that unless "
+                        f"allow_nonzero_velocity_at_trajectory_end is true")
+    over = [(f"{j.name} {kind} {100 * share:.0f}%", share if kind == "velocity" else share**0.5)
+            for j in joints for kind, share in (("velocity", j.velocity_share),
+                                                ("acceleration", j.acceleration_share))
+            if share is not None and share > 1 + 1e-9]
+    if over:
+        need = max(k for _, k in over)
+        warnings.append(f"over its limits ({'; '.join(o for o, _ in over)} of the limit): "
+                        f"it must run at least {need:.3f}x slower")
     return Preflight(episode_id, float(t_s[-1] - t_s[0]), float(time_scale), joints,
                      tuple(clipped), nearest, dist, spread, offset, float(start_tolerance),
                      end_v, tuple(warnings))

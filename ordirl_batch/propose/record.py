@@ -1,9 +1,10 @@
 """The ``ordirl.proposal`` MCAP metadata record (``schemas/proposal_record.schema.json``).
 
 MCAP metadata maps strings to strings, so numbers are written as ``repr`` of floats, ``z`` as a
-JSON list, ``clipped`` as ``"true"``/``"false"`` and ``joint_limits`` (the position, velocity and
-acceleration limits the motion was planned against, ``JointLimits.to_json``) as a JSON object. :func:`parse_proposal_record` is the reader's
-side (``ordirl ingest`` needs only ``iteration``).
+JSON list, ``clipped`` as ``"true"``/``"false"`` and ``joint_limits`` (the position, velocity
+and acceleration limits the motion was planned against, ``JointLimits.to_json``) as a JSON
+object. :func:`parse_proposal_record` is the reader's side (``ordirl ingest`` needs only
+``iteration``; ``ordirl check`` the time scaling and the limits).
 """
 
 from __future__ import annotations
@@ -11,8 +12,8 @@ from __future__ import annotations
 import json
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any
 from pathlib import Path
+from typing import Any
 
 from ordirl_batch.errors import McapInputError, OrdirlError
 from ordirl_batch.schemas import validate

@@ -23,7 +23,13 @@ from ordirl_batch.errors import CampaignError
 from ordirl_batch.propose import limits as joint_limits
 from ordirl_batch.propose.config import ProposalSummary, ProposeConfig, ProposeReport
 from ordirl_batch.propose.decode import decode_latent, timing_from_dataset
-from ordirl_batch.propose.export import check_writable, next_iteration, write_iteration
+from ordirl_batch.propose.export import (
+    check_writable,
+    controller_layout,
+    make_executable,
+    next_iteration,
+    write_iteration,
+)
 from ordirl_batch.propose.record import ProposalRecord, episode_id
 
 
@@ -32,10 +38,6 @@ def _kappa_rule(config: ProposeConfig, Z_labelled: np.ndarray, box: SearchBox) -
         return FixedKappa(config.fixed_kappa)
     # Eq. (8): the density counts the labelled samples (the Data of Algorithm 1).
     return VariableKappa(Z_labelled, box, config.lambda_)
-
-
-def _finite_or_none(v: np.ndarray) -> list[float | None]:
-    return [float(x) if np.isfinite(x) else None for x in v]
 
 
 def propose(campaign_dir: str | Path, config: ProposeConfig | None = None) -> ProposeReport:
@@ -63,8 +65,9 @@ def propose(campaign_dir: str | Path, config: ProposeConfig | None = None) -> Pr
                             f"first", campaign.model_dir)
     box = SearchBox.from_points(Z, config.margin)
     rule = _kappa_rule(config, Z[y >= 0], box)
-    limits = (joint_limits.from_urdf(config.urdf, manifest.channels) if config.urdf
-              else joint_limits.from_dataset(df))
+    limits = joint_limits.resolve(manifest.channels, df, manifest.n_basis, config.urdf,
+                                  config.execution.limits)
+    controllers = controller_layout(manifest, config.execution.controller_topics)
     timing = timing_from_dataset(df)
     iteration = next_iteration(campaign, manifest)
     new_ids = [episode_id(iteration, i) for i in range(config.n)]
@@ -76,10 +79,12 @@ def propose(campaign_dir: str | Path, config: ProposeConfig | None = None) -> Pr
     batch = _select(fitted.reward, box, rule, config)
     decoded = decode_latent(batch.Z, fitted.decode, manifest.n_basis, manifest.n_dofs, timing,
                             limits)
+    plans = make_executable(new_ids, decoded.W, manifest, df, timing, limits, config.execution)
     mode = config.mode
     records, summaries, entries = [], [], []
     folder = campaign.iteration_dir(iteration)
-    for p, eid, clipped in zip(batch.picks, new_ids, decoded.clipped, strict=True):
+    for p, eid, plan in zip(batch.picks, new_ids, plans, strict=True):
+        clipped = plan.motion.clipped
         channels = [c for c, flag in zip(manifest.channels, clipped, strict=True) if flag]
         tier_name = manifest.tiers[p.believed_tier]
         records.append(ProposalRecord(
@@ -87,13 +92,17 @@ def propose(campaign_dir: str | Path, config: ProposeConfig | None = None) -> Pr
             sigma=p.sigma, kappa=p.kappa, ucb=p.ucb, model_hash=fitted.model_hash, mode=mode,
             clipped=bool(clipped.any()), believed_tier=p.believed_tier,
             lambda_=config.lambda_ if config.fixed_kappa is None else None, seed=config.seed,
-            clipped_channels=tuple(channels), limits=limits.source))
+            clipped_channels=tuple(channels), limits=limits.source,
+            time_scale=plan.motion.time_scale, joint_limits=limits.to_json(manifest.channels)))
         entries.append({"episode_id": eid, "file": f"{eid}.mcap", "index": p.index,
                         "z": p.z.tolist(), "mu": p.mu, "sigma": p.sigma, "kappa": p.kappa,
                         "ucb": p.ucb, "believed_tier": tier_name,
-                        "clipped": bool(clipped.any()), "clipped_channels": channels})
+                        "clipped": bool(clipped.any()), "clipped_channels": channels,
+                        "time_scale": plan.motion.time_scale, "csv": f"{eid}.csv",
+                        "preflight": plan.preflight.to_json()})
         summaries.append(ProposalSummary(eid, folder / f"{eid}.mcap", tuple(p.z.tolist()), p.mu,
-                                         p.sigma, p.kappa, p.ucb, tier_name, bool(clipped.any())))
+                                         p.sigma, p.kappa, p.ucb, tier_name, bool(clipped.any()),
+                                         preflight=plan.preflight))
     batch_manifest: dict[str, Any] = {
         "format_version": 1, "iteration": iteration,
         "created_utc": datetime.now(UTC).isoformat(timespec="seconds"),
@@ -104,16 +113,16 @@ def propose(campaign_dir: str | Path, config: ProposeConfig | None = None) -> Pr
         "search_box": box.to_dict() | {"margin": config.margin},
         "timing": {"rate_hz": timing.rate_hz, "duration_s": timing.duration_s,
                    "n_steps": timing.n_steps},
-        "limits": {"source": limits.source,
-                   "urdf": None if config.urdf is None else str(config.urdf),
-                   "lower": _finite_or_none(limits.lower),
-                   "upper": _finite_or_none(limits.upper)},
+        "limits": limits.to_json(manifest.channels) | {
+            "urdf": None if config.urdf is None else str(config.urdf),
+            "demo_margin": config.execution.limits.demo_margin},
+        "controllers": controllers,
         "topic": manifest.topic, "schema_name": manifest.schema_name,
         "channels": list(manifest.channels), "tiers": list(manifest.tiers),
         "proposals": entries,
     }
-    write_iteration(campaign, manifest, iteration, timing.t_ns(), decoded.Y, records,
-                    batch_manifest, model_dir=campaign.model_dir)
+    write_iteration(campaign, manifest, iteration, [e.motion for e in plans], records,
+                    batch_manifest, model_dir=campaign.model_dir, controllers=controllers)
     # The folder is complete: only now does the campaign count the iteration.
     campaign.write_manifest(campaign.read_manifest().replace(iteration=iteration))
     return ProposeReport(iteration=iteration, directory=folder, mode=mode,

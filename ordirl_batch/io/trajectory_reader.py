@@ -1,0 +1,61 @@
+"""Read the ``trajectory_msgs/msg/JointTrajectory`` messages of an MCAP file back (for
+``ordirl check``), decoded by mcap-ros2-support from the file's own message definition."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+
+from ordirl_batch.constants import JOINT_TRAJECTORY_SCHEMA
+from ordirl_batch.errors import InputDataError, McapInputError
+from ordirl_batch.io.mcap_decode import _why
+from ordirl_batch.io.mcap_writer import TrajectoryMessage
+
+
+def _ns(d) -> int:
+    return int(d.sec) * 1_000_000_000 + int(d.nanosec)
+
+
+def read_trajectories(path: str | Path) -> list[TrajectoryMessage]:
+    """Every JointTrajectory of the file, in file order (one per controller).
+
+    A point without velocities or accelerations reads as 0 there; a file that is not MCAP, or
+    a message whose points disagree with its joint names, is a :class:`McapInputError`.
+    """
+    path = Path(path)
+    out = []
+    try:
+        with open(path, "rb") as f:
+            reader = make_reader(f, decoder_factories=[DecoderFactory()])
+            for schema, channel, _, msg in reader.iter_decoded_messages(log_time_order=False):
+                if schema is None or schema.name != JOINT_TRAJECTORY_SCHEMA:
+                    continue
+                d = len(msg.joint_names)
+                cols = {"positions": [], "velocities": [], "accelerations": []}
+                for k, point in enumerate(msg.points):
+                    for name, rows in cols.items():
+                        values = list(getattr(point, name))
+                        if name != "positions" and not values:
+                            values = [0.0] * d
+                        if len(values) != d:
+                            raise McapInputError(f"{channel.topic}: point {k} has {len(values)} "
+                                                 f"{name} for {d} joint names", path)
+                        rows.append(values)
+                t = np.array([_ns(p.time_from_start) for p in msg.points], dtype=np.int64)
+                try:
+                    out.append(TrajectoryMessage(channel.topic, tuple(msg.joint_names), t,
+                                                 *(np.array(v, dtype=np.float64).reshape(-1, d)
+                                                   for v in cols.values())))
+                except InputDataError as e:
+                    raise McapInputError(f"{channel.topic}: {e}", path) from None
+    except OSError as e:
+        raise McapInputError(f"cannot read file ({e.strerror})", path) from None
+    except McapInputError:
+        raise
+    except Exception as e:  # noqa: BLE001 - mcap raises many kinds on a damaged file
+        raise McapInputError(f"cannot read the JointTrajectory messages ({_why(e)})",
+                             path) from None
+    return out

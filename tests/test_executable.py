@@ -1,0 +1,331 @@
+"""Executable proposals (#16): the JointTrajectory read back by rosbags and mcap-ros2-support, the
+CSV, velocity / acceleration limits and time scaling, --strict-limits, the pre-flight report and
+``ordirl check``."""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import shutil
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from cli.main import app
+from ordirl_batch import promp
+from ordirl_batch.campaign import Campaign, Manifest, TopicLayout
+from ordirl_batch.constants import (
+    DEFAULT_CONTROLLER_TOPIC,
+    JOINT_STATE_SCHEMA,
+    JOINT_TRAJECTORY_SCHEMA,
+    PROPOSAL_METADATA,
+)
+from ordirl_batch.errors import CampaignError, InputDataError, LimitError
+from ordirl_batch.io.mcap_reader import read_episode
+from ordirl_batch.io.msgdefs import JOINT_TRAJECTORY_MSGDEF
+from ordirl_batch.io.trajectory_reader import read_trajectories
+from ordirl_batch.propose import limits as joint_limits
+from ordirl_batch.propose import preflight
+from ordirl_batch.propose.config import ProposeConfig
+from ordirl_batch.propose.decode import Timing
+from ordirl_batch.propose.export import controller_layout, write_iteration
+from ordirl_batch.propose.motion import ExecutionOptions, plan
+from ordirl_batch.propose.record import parse_proposal_record
+from ordirl_batch.propose.stage import propose
+
+FAST = dict(n=2, progress=False)
+
+
+def run(*args, code: int = 0):
+    res = CliRunner().invoke(app, [str(a) for a in args])
+    assert res.exit_code == code, f"{args}: exit {res.exit_code}\n{res.output}"
+    return res
+
+
+def urdf_with_velocity(tmp_path, velocity: float):
+    """The simulated arm's URDF with every joint's velocity limit set to ``velocity``."""
+    import re
+
+    from ordirl_batch.sim.arm import ARM_URDF
+
+    text = re.sub(r'velocity="[^"]*"', f'velocity="{velocity}"', ARM_URDF.read_text())
+    path = tmp_path / f"arm_v{velocity}.urdf"
+    path.write_text(text)
+    return path
+
+
+def campaign_copy(template, tmp_path, name):
+    return shutil.copytree(template, tmp_path / name)
+
+
+def test_msgdef_is_ros2_trajectory_msgs_by_its_type_hash():
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+    ours = get_typestore(Stores.EMPTY)
+    ours.register(get_types_from_msg(JOINT_TRAJECTORY_MSGDEF, JOINT_TRAJECTORY_SCHEMA))
+    for store in (Stores.ROS2_HUMBLE, Stores.ROS2_JAZZY):
+        ref = get_typestore(store)
+        assert ours.hash_rihs01(JOINT_TRAJECTORY_SCHEMA) == ref.hash_rihs01(JOINT_TRAJECTORY_SCHEMA)
+
+
+@pytest.fixture(scope="module")
+def proposed(fitted_campaign_template, tmp_path_factory):
+    """One batch of 2 on the sample campaign, default limits."""
+    root = campaign_copy(fitted_campaign_template, tmp_path_factory.mktemp("exe"), "camp")
+    report = propose(root, ProposeConfig(seed=2, **FAST))
+    return root, report
+
+
+def test_joint_trajectory_round_trips_through_rosbags_and_mcap_ros2(proposed):
+    from rosbags.rosbag2 import Reader
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+    root, report = proposed
+    channels = Campaign(root).read_manifest().channels
+    for p in report.proposals:
+        ep = read_episode(p.path)  # the JointState path, as ingest reads it
+        # rosbags, decoding with the message definition stored in the file.
+        store = get_typestore(Stores.EMPTY)
+        with Reader(p.path) as bag:
+            conns = [c for c in bag.connections if c.topic == DEFAULT_CONTROLLER_TOPIC]
+            assert len(conns) == 1 and conns[0].msgtype == JOINT_TRAJECTORY_SCHEMA
+            store.register(get_types_from_msg(conns[0].msgdef.data, conns[0].msgtype))
+            msgs = [store.deserialize_cdr(raw, c.msgtype) for c, _, raw in bag.messages(conns)]
+        assert len(msgs) == 1
+        msg = msgs[0]
+        assert list(msg.joint_names) == list(channels)
+        t = np.array([pt.time_from_start.sec * 10**9 + pt.time_from_start.nanosec
+                      for pt in msg.points])
+        assert t[0] == 0 and np.all(np.diff(t) > 0)
+        np.testing.assert_allclose(t * 1e-9, ep.t, atol=1e-9)
+        Y = np.array([pt.positions for pt in msg.points])
+        np.testing.assert_array_equal(Y, ep.positions)
+        # mcap-ros2-support's decoder (our reader) gives the same message.
+        (tr,) = read_trajectories(p.path)
+        assert tr.topic == DEFAULT_CONTROLLER_TOPIC and tr.joint_names == tuple(channels)
+        np.testing.assert_array_equal(tr.time_from_start_ns, t)
+        np.testing.assert_array_equal(tr.positions, Y)
+        np.testing.assert_array_equal(tr.velocities, np.array([pt.velocities for pt in msg.points]))
+        # The CSV: time and one column per joint, the same path.
+        rows = list(csv.reader(p.path.with_suffix(".csv").open()))
+        assert rows[0] == ["time_s", *channels]
+        table = np.array(rows[1:], dtype=float)
+        np.testing.assert_allclose(table[:, 0], ep.t, atol=1e-9)
+        np.testing.assert_array_equal(table[:, 1:], Y)
+
+
+def test_trajectory_velocities_are_the_analytic_promp_derivative(proposed):
+    from ordirl_batch.model.stage import load_model
+
+    root, report = proposed
+    manifest = Campaign(root).read_manifest()
+    fitted = load_model(root)
+    for p in report.proposals:
+        (tr,) = read_trajectories(p.path)
+        W, _ = fitted.decode(np.array(p.z)[None])
+        D = tr.time_from_start_ns[-1] * 1e-9
+        s = promp.phase_grid(tr.positions.shape[0])
+        Y, V, A = promp.trajectory_derivatives(W, manifest.n_basis, manifest.n_dofs, s, D)
+        inside = ~np.any(np.abs(tr.positions - Y[0]) > 1e-9, axis=1)  # samples not clipped
+        assert inside.sum() > 10
+        np.testing.assert_allclose(tr.velocities[inside], V[0][inside], rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(tr.accelerations[inside], A[0][inside], rtol=1e-9,
+                                   atol=1e-12)
+
+
+def test_low_urdf_velocity_limit_slows_the_proposal_and_keeps_its_path(
+        fitted_campaign_template, tmp_path):
+    fast = urdf_with_velocity(tmp_path, 100.0)
+    slow_v = 0.05
+    slow = urdf_with_velocity(tmp_path, slow_v)
+    no_acc = ExecutionOptions(limits=joint_limits.LimitOptions(max_acceleration={"*": 1e6}))
+    reports = {}
+    for name, urdf in (("fast", fast), ("slow", slow)):
+        root = campaign_copy(fitted_campaign_template, tmp_path, name)
+        reports[name] = propose(root, ProposeConfig(seed=4, urdf=urdf, execution=no_acc, **FAST))
+    n_basis = Campaign(tmp_path / "fast").read_manifest().n_basis
+    for a, b in zip(reports["fast"].proposals, reports["slow"].proposals, strict=True):
+        assert a.z == b.z  # limits do not change which points are proposed
+        ra = parse_proposal_record(read_episode(a.path).metadata[PROPOSAL_METADATA])
+        rb = parse_proposal_record(read_episode(b.path).metadata[PROPOSAL_METADATA])
+        (ta,), (tb,) = read_trajectories(a.path), read_trajectories(b.path)
+        assert ra.time_scale == 1.0 and rb.time_scale > 2.0
+        assert b.preflight.time_scale == rb.time_scale
+        # slowed: the peak velocity is at most the limit, the duration stretched by the factor
+        assert np.abs(tb.velocities).max() <= slow_v
+        assert np.abs(tb.velocities).max() > 0.9 * slow_v  # and not slowed far more than needed
+        Da, Db = ta.time_from_start_ns[-1], tb.time_from_start_ns[-1]
+        assert Db / Da == pytest.approx(rb.time_scale, rel=1e-9)
+        # the path is unchanged: the same ProMP weights fit both, sampled at different rates
+        np.testing.assert_allclose(promp.fit_weights(tb.positions, n_basis, ridge=0.0),
+                                   promp.fit_weights(ta.positions, n_basis, ridge=0.0),
+                                   atol=1e-9)
+        assert all(j.velocity_share <= 1 for j in b.preflight.joints)
+
+
+def test_strict_limits_refuses_with_one_line_and_writes_nothing(fitted_campaign_template,
+                                                                tmp_path):
+    root = campaign_copy(fitted_campaign_template, tmp_path, "camp")
+    slow = urdf_with_velocity(tmp_path, 0.05)
+    res = run("propose", "--campaign", root, "--n", "2", "--urdf", slow, "--strict-limits",
+              code=2)
+    lines = [line for line in res.stderr.splitlines() if line.strip()]  # (a cleared progress bar
+    assert len(lines) == 1                                                # leaves a blank line)
+    assert "--strict-limits" in res.stderr and "joint 'lbr_iiwa_joint_" in res.stderr
+    assert "velocity" in res.stderr
+    assert not Campaign(root).proposals_dir.exists()
+    assert Campaign(root).read_manifest().iteration == 0
+    # Generous limits: the same command goes through.
+    fast = urdf_with_velocity(tmp_path, 100.0)
+    run("propose", "--campaign", root, "--n", "2", "--urdf", fast, "--strict-limits",
+        "--max-acceleration", "1000")
+
+
+def test_preflight_distance_is_zero_for_a_decoded_training_episode(fresh_campaign):
+    camp = Campaign(fresh_campaign)
+    manifest = camp.read_manifest()
+    df = camp.read_dataset(manifest)
+    demos = preflight.DemoSet.from_dataset(df, manifest.n_basis, manifest.n_dofs)
+    limits = joint_limits.resolve(manifest.channels, df, manifest.n_basis)
+    timing = Timing(100.0, 3.0)
+    for k in (0, 5):
+        w = np.asarray(df["weights"][k].to_list())
+        m = plan(w, manifest.n_basis, manifest.n_dofs, timing, limits)
+        rep = preflight.report("x", manifest.channels, m.t_ns * 1e-9, m.positions,
+                               m.velocities, m.accelerations, limits, m.time_scale, demos)
+        assert rep.nearest_demo == df["episode_id"][k]
+        assert rep.demo_distance < 1e-6 * rep.demo_spread
+        assert rep.start_offset < 1e-6 and not any("starts" in w for w in rep.warnings)
+    # A proposal shifted by 0.2 rad on one joint starts away from every demonstration.
+    w = np.asarray(df["weights"][0].to_list()).copy()
+    w[: manifest.n_basis] += 0.2  # joint 0's weights: the whole curve moves by 0.2
+    unclipped = dataclasses.replace(limits, lower=np.full(manifest.n_dofs, -np.inf),
+                                    upper=np.full(manifest.n_dofs, np.inf))
+    m = plan(w, manifest.n_basis, manifest.n_dofs, timing, unclipped)
+    rep = preflight.report("x", manifest.channels, m.t_ns * 1e-9, m.positions, m.velocities,
+                           m.accelerations, unclipped, m.time_scale, demos, start_tolerance=0.05)
+    assert rep.start_offset > 0.05
+    assert any("starts" in w and manifest.channels[0] in w for w in rep.warnings)
+    assert rep.demo_distance > 0.01
+
+
+def test_check_prints_the_report_stored_in_the_manifest(proposed):
+    root, report = proposed
+    batch = json.loads((report.directory / "manifest.json").read_text())
+    for entry, p in zip(batch["proposals"], report.proposals, strict=True):
+        stored = preflight.from_json(entry["preflight"])
+        assert stored == p.preflight
+        res = run("check", p.path)
+        assert res.stdout.splitlines() == stored.lines()
+    # Other limits on the command line: the same motion, judged against them.
+    res = run("check", report.proposals[0].path, "--max-velocity", "0.01")
+    assert "must run at least" in res.stdout
+
+
+def test_check_bad_input_is_one_line(tmp_path, sample_logs_dir):
+    bad = tmp_path / "x.mcap"
+    bad.write_bytes(b"not mcap")
+    res = run("check", bad, code=2)
+    assert res.stderr.count("\n") == 1 and "x.mcap" in res.stderr
+    res = run("check", sample_logs_dir / "demo_00.mcap", code=2)  # a demo: no JointTrajectory
+    assert res.stderr.count("\n") == 1 and "JointTrajectory" in res.stderr
+
+
+def test_limits_precedence_options_over_urdf_over_demos(fresh_campaign, tmp_path):
+    camp = Campaign(fresh_campaign)
+    manifest = camp.read_manifest()
+    df = camp.read_dataset(manifest)
+    ch = manifest.channels
+    v_peak, a_peak = joint_limits.demo_peaks(df, manifest.n_basis, manifest.n_dofs)
+    assert np.all(v_peak > 0) and np.all(a_peak > 0)
+    lim = joint_limits.resolve(ch, df, manifest.n_basis)
+    np.testing.assert_allclose(lim.velocity, joint_limits.DEFAULT_DEMO_MARGIN * v_peak)
+    np.testing.assert_allclose(lim.acceleration, joint_limits.DEFAULT_DEMO_MARGIN * a_peak)
+    assert set(lim.velocity_from) == {"demos"}
+    urdf = urdf_with_velocity(tmp_path, 0.7)
+    opts = joint_limits.LimitOptions(
+        max_velocity=joint_limits.parse_values([f"{ch[1]}=0.3"], "--max-velocity"),
+        max_acceleration=joint_limits.parse_values(["2.5"], "--max-acceleration"),
+        position=joint_limits.parse_positions([f"{ch[0]}=-0.5:0.5"]))
+    lim = joint_limits.resolve(ch, df, manifest.n_basis, urdf, opts)
+    assert lim.velocity[0] == 0.7 and lim.velocity[1] == 0.3
+    assert lim.velocity_from[:2] == ("urdf", "option")
+    assert np.all(lim.acceleration == 2.5) and lim.source == "urdf+option"
+    assert (lim.lower[0], lim.upper[0]) == (-0.5, 0.5)
+    assert joint_limits.JointLimits.from_json(lim.to_json(ch)).to_json(ch) == lim.to_json(ch)
+    with pytest.raises(InputDataError, match="'nope'"):
+        joint_limits.resolve(ch, df, manifest.n_basis,
+                             options=joint_limits.LimitOptions(max_velocity={"nope": 1.0}))
+    with pytest.raises(InputDataError, match="JOINT=NUMBER"):
+        joint_limits.parse_values(["j1=fast"], "--max-velocity")
+    with pytest.raises(InputDataError, match="> 0"):
+        joint_limits.LimitOptions(max_acceleration={"*": 0.0})
+    bad = tmp_path / "bad.urdf"
+    bad.write_text(urdf.read_text().replace('velocity="0.7"', 'velocity="-1"', 1))
+    with pytest.raises(InputDataError, match="bad.urdf.*velocity"):
+        joint_limits.from_urdf(bad, ch)
+
+
+def test_strict_check_names_the_joint_and_kind():
+    from ordirl_batch.propose.motion import check_strict
+
+    B, d = 4, 2
+    w = np.concatenate([np.linspace(0, 1, B), np.zeros(B)])  # joint a moves by 1 in 1 s
+    lim = joint_limits.JointLimits(np.full(d, -5.0), np.full(d, 5.0), "urdf",
+                                   velocity=np.array([0.5, 1.0]),
+                                   acceleration=np.array([100.0, 100.0]))
+    timing = Timing(100.0, 1.0)
+    with pytest.raises(LimitError, match=r"proposal p, joint 'a': peak velocity .* 0\.5 "):
+        check_strict("p", w, B, ("a", "b"), timing, lim)
+    m = plan(w, B, d, timing, lim)
+    assert m.time_scale > 1 and np.abs(m.velocities).max() <= 0.5
+    lim_pos = joint_limits.JointLimits(np.array([-5.0, -5.0]), np.array([0.5, 5.0]), "urdf")
+    with pytest.raises(LimitError, match=r"joint 'a': position .* above its upper limit 0\.5"):
+        check_strict("p", w, B, ("a", "b"), timing, lim_pos)
+    m = plan(w, B, d, timing, lim_pos)
+    assert m.clipped.tolist() == [True, False] and m.positions[:, 0].max() == 0.5
+    raw = promp.trajectory(w, B, d, n_steps=m.positions.shape[0])[0, :, 0]
+    beyond = raw > 0.5 + 1e-9
+    assert beyond.sum() > 5 and np.all(m.velocities[beyond, 0] == 0)
+    assert np.all(m.velocities[~beyond, 0] > 0)
+
+
+def test_one_joint_trajectory_per_arm(tmp_path):
+    """A campaign recorded on two JointState topics writes each arm back on its own topic and
+    one JointTrajectory per arm, on its controller's topic."""
+    left = TopicLayout("/left/joint_states", JOINT_STATE_SCHEMA, ("shoulder", "elbow"),
+                       ("/left/joint_states/shoulder", "/left/joint_states/elbow"))
+    right = TopicLayout("/right/joint_states", JOINT_STATE_SCHEMA, ("shoulder", "elbow"),
+                        ("/right/joint_states/shoulder", "/right/joint_states/elbow"))
+    channels = left.channels + right.channels
+    manifest = Manifest(tiers=("bad", "good"), channels=channels, topic=left.topic,
+                        schema_name=JOINT_STATE_SCHEMA, n_basis=4, n_phase=50,
+                        channel_layout=(left, right))
+    camp = Campaign(tmp_path / "bi")
+    camp.write_manifest(manifest)
+    controllers = controller_layout(manifest)
+    assert controllers == {
+        "/left/joint_trajectory_controller/joint_trajectory": list(left.channels),
+        "/right/joint_trajectory_controller/joint_trajectory": list(right.channels)}
+    with pytest.raises(CampaignError, match="one per topic"):
+        controller_layout(manifest, ["/only_one/joint_trajectory"])
+    rng = np.random.default_rng(0)
+    w = rng.normal(size=4 * 4)
+    lim = joint_limits.JointLimits(np.full(4, -np.inf), np.full(4, np.inf), "none")
+    m = plan(w, 4, 4, Timing(50.0, 1.0), lim)
+    from tests.test_propose import batch_manifest, record
+
+    rec = record(0)
+    bm = batch_manifest(1, [rec]) | {"channels": list(channels), "topic": left.topic}
+    folder = write_iteration(camp, manifest, 1, [m], [rec], bm, controllers=controllers)
+    path = folder / "it001_p00.mcap"
+    trs = read_trajectories(path)
+    assert [t.topic for t in trs] == list(controllers)
+    for tr, entry, cols in zip(trs, (left, right), (slice(0, 2), slice(2, 4)), strict=True):
+        assert tr.joint_names == entry.names  # the names the arm's driver uses
+        np.testing.assert_array_equal(tr.positions, m.positions[:, cols])
+        ep = read_episode(path, entry.topic)
+        assert ep.channels == entry.names
+        np.testing.assert_array_equal(ep.positions, m.positions[:, cols])
