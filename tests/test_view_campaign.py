@@ -8,6 +8,7 @@ not executed yet. Every value read back is checked against the campaign's own re
 from __future__ import annotations
 
 import json
+import os
 
 import numpy as np
 import pytest
@@ -15,7 +16,17 @@ import pytest
 from ordirl_batch.campaign import Campaign, tier_index
 from ordirl_batch.view import style
 from ordirl_batch.view.recording import build_recording
-from tests.fixtures.view import GRID, N_DEMOS, N_PROPOSALS, depth_image, fit, read_rrd
+from tests.fixtures.view import (
+    GRID,
+    N_DEMOS,
+    N_PROPOSALS,
+    depth_image,
+    ee_ids,
+    ee_strip,
+    fit,
+    joint_series,
+    read_rrd,
+)
 
 
 @pytest.fixture(scope="module")
@@ -151,11 +162,12 @@ def test_pending_proposals_are_drawn_from_their_mcaps(recorded):
     report, rrd, model, m, df, batches = recorded
     assert report.n_pending == N_PROPOSALS
     ids2 = [p["episode_id"] for p in batches[1]["proposals"]]
+    series = joint_series(rrd, m.channels[0])
+    assert series["Y"].shape == (len(series["names"]), 101)
     for eid in ids2:
-        e = rrd[f"/trajectories/joints/{m.channels[0]}/{eid}"]
-        assert len(e.values("Scalars:scalars")) == 101
-        assert e.values("SeriesLines:widths")[0] == [style.PROPOSAL_WIDTH]
-        assert f"/trajectories/ee/{eid}" in rrd.entities
+        k = series["names"].index(eid)
+        assert series["widths"][k] == style.PROPOSAL_WIDTH
+        assert ee_strip(rrd, eid).shape == (101, 3)
 
 
 def test_fit_diagnostics_per_iteration(recorded, full_campaign):
@@ -225,7 +237,7 @@ def test_episodes_ingested_after_the_fit_are_left_out_of_the_latent_space(stale_
     model = load_model(stale_campaign)
     e = rrd["/latent/episodes"]
     assert e.at("Points3D:labels", "iteration", 1) == list(model.episode_ids)
-    assert len(rrd.under("/trajectories/ee")) == N_DEMOS + N_PROPOSALS
+    assert len(ee_ids(rrd)) == N_DEMOS + N_PROPOSALS
     # Batch 1 came from this very model: its (exploit, kappa = 2) surface is drawn.
     (batch,) = [json.loads((stale_campaign / "proposals" / "iter_001" / "manifest.json")
                            .read_text())]
@@ -250,6 +262,32 @@ def test_a_bad_proposal_manifest_is_one_error_naming_file_and_field(full_campaig
     assert result.exit_code == 2
     assert result.stderr.count("\n") == 1
     assert "iter_002/manifest.json" in result.stderr and "proposals/3/mu" in result.stderr
+    assert not (campaign / "ordirl.rrd").exists()
+
+
+@pytest.mark.parametrize("name", ["/dev/zero", "../iter_001/it001_p00.mcap",
+                                  "../../dataset.parquet", "link.mcap", "fifo.mcap"])
+def test_a_proposal_file_outside_its_batch_folder_is_refused(full_campaign, copy_campaign, name):
+    """The view opens the files a manifest names: only plain files inside the batch folder."""
+    from typer.testing import CliRunner
+
+    from cli.main import app
+
+    campaign = copy_campaign(full_campaign)
+    folder = campaign / "proposals" / "iter_002"
+    if name == "link.mcap":
+        (folder / name).symlink_to("/dev/zero")
+    if name == "fifo.mcap":
+        os.mkfifo(folder / name)
+    path = folder / "manifest.json"
+    obj = json.loads(path.read_text())
+    obj["proposals"][1]["file"] = name
+    path.write_text(json.dumps(obj))
+    result = CliRunner().invoke(app, ["view", "--campaign", str(campaign)])
+    assert result.exit_code == 2, result.output
+    assert result.stderr.count("\n") == 1 and result.stderr.startswith("error: ")
+    assert "iter_002/manifest.json" in result.stderr and "proposals/*/file" in result.stderr
+    assert repr(name) in result.stderr
     assert not (campaign / "ordirl.rrd").exists()
 
 

@@ -64,3 +64,16 @@ def test_spawn_starts_the_viewer_on_the_file(ingested_campaign, copy_campaign, t
             break
         time.sleep(0.05)
     assert Path(log.read_text().strip()) == out
+
+
+def test_out_naming_a_folder_is_one_line(ingested_campaign, copy_campaign, tmp_path):
+    campaign = copy_campaign(ingested_campaign)
+    folder = tmp_path / "pictures"
+    (folder / "inside").mkdir(parents=True)
+    before = snapshot(campaign)
+    result = runner.invoke(app, ["view", "--campaign", str(campaign), "--out", str(folder)])
+    assert result.exit_code == 2
+    assert result.stderr.count("\n") == 1 and result.stderr.startswith("error: ")
+    assert str(folder) in result.stderr and "is a folder" in result.stderr
+    assert [p.name for p in folder.iterdir()] == ["inside"]  # nothing written beside it
+    assert snapshot(campaign) == before

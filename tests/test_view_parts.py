@@ -48,10 +48,10 @@ def batch(bowl_model):
     p = res.picks
     col = lambda name: np.array([getattr(x, name) for x in p])  # noqa: E731
     return ProposalBatch(
-        iteration=1, folder=Path("iter_001"), ids=tuple(f"it001_p{i:02d}" for i in range(3)),
+        iteration=1, ids=tuple(f"it001_p{i:02d}" for i in range(3)),
         files=(), z=res.Z, mu=col("mu"), sigma=col("sigma"), kappa=col("kappa"), ucb=col("ucb"),
         believed_tier=col("believed_tier"), mode="explore", fixed_kappa=None, lambda_=0.2,
-        model_hash="h1", lower=bowl_model.box.lower, upper=bowl_model.box.upper, manifest={})
+        model_hash="h1", lower=bowl_model.box.lower, upper=bowl_model.box.upper)
 
 
 def test_reward_images_are_the_predictions_on_the_grid(bowl_model, tmp_path):

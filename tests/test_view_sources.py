@@ -9,7 +9,7 @@ from ordirl_batch.campaign import Campaign
 from ordirl_batch.ingest.config import IngestConfig
 from ordirl_batch.ingest.stage import ingest
 from ordirl_batch.view.recording import build_recording
-from tests.fixtures.view import read_rrd
+from tests.fixtures.view import ee_strip, read_rrd
 
 
 def _poses(n: int, seed: int) -> np.ndarray:
@@ -39,7 +39,7 @@ def test_paths_from_the_pose_topic_when_no_robot_model_fits(make_episode, tmp_pa
     rrd = read_rrd(tmp_path / "v.rrd")
     assert not rrd.under("/trajectories/robot")  # no URDF matches joints j1..j3
     for eid, P in poses.items():
-        strip = np.array(rrd[f"/trajectories/ee/{eid}"].values("LineStrips3D:strips")[0][0])
+        strip = ee_strip(rrd, eid)
         k = np.linspace(0, len(P) - 1, 101)
         expect = np.column_stack([np.interp(k, np.arange(len(P)), P[:, j]) for j in range(3)])
         np.testing.assert_allclose(strip, expect, atol=1e-6)
@@ -61,6 +61,6 @@ def test_pose_campaign_draws_its_own_channels(make_episode, tmp_path):
     df = c.read_dataset(m)
     Y = promp.trajectory(np.asarray(df["weights"].to_list()), m.n_basis, m.n_dofs, n_steps=101)
     for n, eid in enumerate(df["episode_id"]):
-        strip = np.array(rrd[f"/trajectories/ee/{eid}"].values("LineStrips3D:strips")[0][0])
+        strip = ee_strip(rrd, eid)
         np.testing.assert_allclose(strip, Y[n, :, :3], atol=1e-6)
     assert {p.split("/")[3] for p in rrd.under("/trajectories/joints")} == set(m.channels)

@@ -12,7 +12,7 @@ from ordirl_batch import promp
 from ordirl_batch.campaign import Campaign, tier_index
 from ordirl_batch.view import style
 from ordirl_batch.view.recording import build_recording, write_recording
-from tests.fixtures.view import N_DEMOS, read_rrd
+from tests.fixtures.view import N_DEMOS, ee_ids, ee_strip, joint_series, read_rrd
 
 
 @pytest.fixture(scope="module")
@@ -36,21 +36,17 @@ def test_joint_series_are_the_promp_trajectories(ingested_campaign, recording):
     Y = promp.trajectory(W, m.n_basis, m.n_dofs, n_steps=101)  # (N, 101, d)
     tiers = tier_index(df)
     palette = style.tier_palette(len(m.tiers))
-    for n, eid in enumerate(df["episode_id"]):
-        for j, ch in enumerate(m.channels):
-            e = rrd[f"/trajectories/joints/{ch}/{eid}"]
-            assert e.timelines == {"phase"}
-            assert len(e.values("Scalars:scalars")) == 101
-            steps = [t["phase"] for t, _ in e.columns["Scalars:scalars"]]
-            assert steps == list(range(101))
-            got = np.array([v[0] for v in e.values("Scalars:scalars")])
-            np.testing.assert_allclose(got, Y[n, :, j], rtol=0, atol=1e-12)
-            # Colour is the tier (packed RGBA, alpha 255).
-            rgba = e.values("SeriesLines:colors")[0][0]
+    for j, ch in enumerate(m.channels):
+        s = joint_series(rrd, ch)  # one entity per channel, one series per episode
+        assert s["timelines"] == {"phase"} and s["steps"] == list(range(101))
+        assert s["names"] == list(df["episode_id"])
+        np.testing.assert_allclose(s["Y"], Y[:, :, j], rtol=0, atol=1e-12)
+        for n, rgba in enumerate(s["colors"]):  # colour is the tier (packed RGBA, alpha 255)
             assert [(rgba >> 24) & 255, (rgba >> 16) & 255, (rgba >> 8) & 255] == \
                 list(palette[tiers[n]])
-            assert e.values("SeriesLines:names")[0] == [eid]
-    assert len(rrd.under("/trajectories/joints")) == N_DEMOS * m.n_dofs
+        assert s["widths"] == [style.DEMO_WIDTH] * N_DEMOS
+    assert rrd.under("/trajectories/joints") == sorted(
+        f"/trajectories/joints/{ch}" for ch in m.channels)
 
 
 def test_end_effector_paths_are_the_arm_forward_kinematics(ingested_campaign, recording):
@@ -61,10 +57,10 @@ def test_end_effector_paths_are_the_arm_forward_kinematics(ingested_campaign, re
     assert report.ee_source == "forward kinematics of the simulator arm"
     W = np.asarray(df["weights"].to_list())
     Y = promp.trajectory(W, m.n_basis, m.n_dofs, n_steps=101)
+    e = rrd["/trajectories/ee"]
+    assert e.static and e.rows == 1 and ee_ids(rrd) == list(df["episode_id"])
     for n in (0, N_DEMOS - 1):
-        e = rrd[f"/trajectories/ee/{df['episode_id'][n]}"]
-        assert e.static and e.rows == 1
-        strip = np.array(e.values("LineStrips3D:strips")[0][0])
+        strip = ee_strip(rrd, df["episode_id"][n])
         assert strip.shape == (101, 3)
         # pybullet (independent FK) vs ours, stored as float32.
         np.testing.assert_allclose(strip, forward_kinematics(Y[n])[:, :3], atol=1e-5)

@@ -22,7 +22,7 @@ import rerun as rr
 from ordirl_batch import atomic, promp
 from ordirl_batch.campaign import Campaign
 from ordirl_batch.constants import DEFAULT_POSE_TOPIC, POSE_CHANNELS
-from ordirl_batch.errors import OrdirlError
+from ordirl_batch.errors import CampaignError, OrdirlError
 from ordirl_batch.view import diagnostics, latent, proposals, reward, trajectories
 from ordirl_batch.view.blueprint import Layout, build_blueprint
 from ordirl_batch.view.grid import DEFAULT_GRID_SIZE, latent_box, make_slices, slice_dims
@@ -78,8 +78,7 @@ def _pending_trajectories(data: ViewData, n_steps: int,
             except (OrdirlError, ValueError) as e:
                 report.notes.append(f"proposal {pid} not drawn: {e}")
                 continue
-            out.append(Trajectory(pid, -1, b.iteration, True,
-                                  resample(raw.positions[:, cols], n_steps)))
+            out.append(Trajectory(pid, -1, b.iteration, resample(raw.positions[:, cols], n_steps)))
     return out
 
 
@@ -176,6 +175,9 @@ def build_recording(campaign_dir: str | Path, out_path: str | Path | None = None
     """
     data = load_view_data(campaign_dir)
     out = Path(out_path) if out_path is not None else Campaign(campaign_dir).recording_path
+    if out.is_dir():
+        raise CampaignError("is a folder: the recording is a file (give a path ending in .rrd)",
+                            out)
     report = RecordingReport(path=out, n_episodes=len(data.episodes), n_batches=len(data.batches),
                              notes=list(data.notes))
     m, ep, model = data.manifest, data.episodes, data.model
@@ -183,7 +185,7 @@ def build_recording(campaign_dir: str | Path, out_path: str | Path | None = None
 
     # --- trajectories --------------------------------------------------------------------------
     Y = promp.trajectory(ep.weights, m.n_basis, m.n_dofs, n_steps=n_steps)  # Eq. (9)
-    trajs = [Trajectory(ep.ids[n], int(ep.tier[n]), int(ep.iteration[n]), False, Y[n])
+    trajs = [Trajectory(ep.ids[n], int(ep.tier[n]), int(ep.iteration[n]), Y[n])
              for n in range(len(ep))]
     pending = _pending_trajectories(data, n_steps, report) if data.batches else []
     report.n_pending = len(pending)

@@ -27,23 +27,17 @@ class Episodes:
     Attributes:
         ids: episode ids ``(N,)``; tier: tier index ``(N,)`` int, -1 unlabelled;
         iteration: ``(N,)`` int, 0 for demonstrations; weights: ``(N, d * B)`` dof-major;
-        duration_s: ``(N,)``; source: source MCAP paths ``(N,)``.
+        source: source MCAP paths ``(N,)``.
     """
 
     ids: tuple[str, ...]
     tier: np.ndarray
     iteration: np.ndarray
     weights: np.ndarray
-    duration_s: np.ndarray
     source: tuple[str, ...]
 
     def __len__(self) -> int:
         return len(self.ids)
-
-    @property
-    def is_proposal(self) -> np.ndarray:
-        """``(N,)`` bool: the episode came from a proposal batch (``iteration > 0``)."""
-        return self.iteration > 0
 
 
 @dataclass(frozen=True)
@@ -51,20 +45,19 @@ class ProposalBatch:
     """One ``proposals/iter_XXX/`` folder (``schemas/proposals.schema.json``), as arrays.
 
     Attributes:
-        iteration: the batch number ``k``; folder: the folder.
-        ids: proposal episode ids ``(P,)``; files: their MCAP paths ``(P,)``.
+        iteration: the batch number ``k``.
+        ids: proposal episode ids ``(P,)``; files: their MCAP paths ``(P,)``, inside the folder.
         z: latent points ``(P, q)`` in the latent space of the model that proposed them
             (``model_hash``); mu, sigma, kappa, ucb: ``(P,)`` as the manifest holds them (each
             pick's mu and sigma are from the model conditioned on the earlier picks).
         believed_tier: ``(P,)`` tier index the batch conditioned each pick on (kriging believer).
         mode: ``exploit`` or ``explore``; fixed_kappa: the batch's fixed kappa (``None`` for the
             variable kappa of Eq. 8); lambda_: Eq. 8's interval width (explore) or ``None``.
-        lower, upper: the search box ``(q,)``; manifest: the raw JSON.
+        lower, upper: the search box ``(q,)``.
         model_dir: the copy of the proposing model kept in the folder (``None`` if absent).
     """
 
     iteration: int
-    folder: Path
     ids: tuple[str, ...]
     files: tuple[Path, ...]
     z: np.ndarray
@@ -79,7 +72,6 @@ class ProposalBatch:
     model_hash: str
     lower: np.ndarray
     upper: np.ndarray
-    manifest: dict[str, Any]
     model_dir: Path | None = None
 
     def __len__(self) -> int:
@@ -107,10 +99,6 @@ class ViewData:
     notes: tuple[str, ...] = ()
 
     @property
-    def tiers(self) -> tuple[str, ...]:
-        return self.manifest.tiers
-
-    @property
     def last_iteration(self) -> int:
         """The largest iteration seen in the dataset, the manifest or a proposal batch."""
         its = [int(self.manifest.iteration), *(b.iteration for b in self.batches)]
@@ -129,7 +117,6 @@ def _episodes(campaign: Campaign, manifest: Manifest) -> Episodes:
         tier=np.asarray(tier_index(df), dtype=np.int64),
         iteration=np.asarray(df["iteration"].to_list(), dtype=np.int64),
         weights=W,
-        duration_s=np.asarray(df["duration_s"].to_list(), dtype=np.float64),
         source=tuple(df["source"].to_list()),
     )
 
@@ -139,6 +126,20 @@ def _tier_number(value: str, tiers: list[str]) -> int:
     if value in tiers:
         return tiers.index(value)
     return int(value) if str(value).isdigit() else -1
+
+
+def _proposal_file(folder: Path, name: str, path: Path) -> Path:
+    """The MCAP a manifest entry names: a plain file inside the batch folder, else an error.
+
+    The view opens these files, so a manifest cannot point it anywhere else (``/dev/zero``,
+    ``../../elsewhere``, a symlink out of the campaign).
+    """
+    target = folder / name
+    inside = target.resolve().is_relative_to(folder.resolve())
+    if not inside or (target.exists() and not target.is_file()):
+        raise CampaignError(f"field proposals/*/file: {name!r} is not a file inside "
+                            f"{folder.name}/", path)
+    return target
 
 
 def read_batch(folder: Path) -> ProposalBatch:
@@ -156,9 +157,9 @@ def read_batch(folder: Path) -> ProposalBatch:
 
     box = obj["search_box"]
     return ProposalBatch(
-        iteration=int(obj["iteration"]), folder=folder,
+        iteration=int(obj["iteration"]),
         ids=tuple(e["episode_id"] for e in entries),
-        files=tuple(folder / e["file"] for e in entries),
+        files=tuple(_proposal_file(folder, e["file"], path) for e in entries),
         z=col("z"), mu=col("mu"), sigma=col("sigma"), kappa=col("kappa"), ucb=col("ucb"),
         believed_tier=np.asarray([_tier_number(e["believed_tier"], obj["tiers"])
                                   for e in entries], dtype=np.int64),
@@ -168,7 +169,6 @@ def read_batch(folder: Path) -> ProposalBatch:
         model_hash=obj["model_hash"],
         lower=np.asarray(box["lower"], dtype=np.float64),
         upper=np.asarray(box["upper"], dtype=np.float64),
-        manifest=obj,
         model_dir=folder / MODEL_DIR if (folder / MODEL_DIR).is_dir() else None,
     )
 

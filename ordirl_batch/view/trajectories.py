@@ -6,8 +6,9 @@ percent of the movement). Proposals not yet executed come from their own MCAP fi
 tier (grey for unlabelled); proposals are drawn wider than demonstrations.
 
 Entities:
-    ``/trajectories/joints/<channel>/<episode>``: ``Scalars`` on ``phase``, ``SeriesLines`` static.
-    ``/trajectories/ee/<episode>``: ``LineStrips3D`` static, one strip of the end-effector path.
+    ``/trajectories/joints/<channel>``: ``Scalars`` on ``phase``, one series per episode (``E``
+    scalars a row, in trajectory order), ``SeriesLines`` static (colour, width, episode id).
+    ``/trajectories/ee``: ``LineStrips3D`` static, one strip per episode's end-effector path.
     ``/trajectories/robot/...``: the URDF (``rr.log_file_from_path``), its root frame attached to
     ``/trajectories``, and joint transforms on ``phase`` that play the best episode.
 """
@@ -34,14 +35,12 @@ class Trajectory:
 
     Attributes:
         episode_id: the id; tier: tier index (-1 unlabelled); iteration: 0 for demonstrations;
-        pending: a proposal not executed yet (read from its MCAP, not in the dataset);
         Y: positions ``(n_steps, d)`` on the phase grid, channels in manifest order.
     """
 
     episode_id: str
     tier: int
     iteration: int
-    pending: bool
     Y: np.ndarray
 
     @property
@@ -67,10 +66,47 @@ def ee_positions(Y: np.ndarray, channels: Sequence[str],
     return None
 
 
-def _series_style(t: Trajectory, n_tiers: int) -> rr.SeriesLines:
-    color = style.tier_colors([t.tier], n_tiers)[0]
-    width = style.PROPOSAL_WIDTH if t.is_proposal else style.DEMO_WIDTH
-    return rr.SeriesLines(colors=[color], names=[t.episode_id], widths=[width])
+def series_style(trajectories: Sequence[Trajectory], n_tiers: int) -> dict[str, list]:
+    """One style per episode, in order: ``colors`` (tier, grey unlabelled), ``widths`` (proposals
+    wider), ``names`` (the episode ids). The keyword arguments of ``rr.SeriesLines``."""
+    return {"colors": [c for c in style.tier_colors([t.tier for t in trajectories], n_tiers)],
+            "widths": [style.PROPOSAL_WIDTH if t.is_proposal else style.DEMO_WIDTH
+                       for t in trajectories],
+            "names": [t.episode_id for t in trajectories]}
+
+
+def log_joint_series(rec: rr.RecordingStream, trajectories: Sequence[Trajectory],
+                     channels: Sequence[str], n_tiers: int) -> None:
+    """``/trajectories/joints/<channel>``: every episode's series of that channel in one entity.
+
+    One entity per channel (not per episode and channel) keeps the recording to a few chunks,
+    which the viewer registers and draws at once.
+    """
+    if not trajectories:
+        return
+    Y = np.stack([t.Y for t in trajectories])  # (E, n_steps, d)
+    steps = np.arange(Y.shape[1])
+    lines = rr.SeriesLines(**series_style(trajectories, n_tiers))
+    for j, name in enumerate(channels):
+        path = rr.new_entity_path([ROOT, "joints", name])
+        rec.log(path, lines, static=True)
+        rec.send_columns(path, indexes=[rr.TimeColumn("phase", sequence=steps)],
+                         columns=rr.Scalars.columns(scalars=Y[:, :, j].T))  # (n_steps, E)
+
+
+def log_ee_paths(rec: rr.RecordingStream, paths: dict[str, np.ndarray],
+                 trajectories: Sequence[Trajectory], n_tiers: int) -> None:
+    """``/trajectories/ee``: one static strip per episode that has an end-effector path."""
+    drawn = [t for t in trajectories if t.episode_id in paths]
+    if not drawn:
+        return
+    widths = [style.PROPOSAL_WIDTH if t.is_proposal else style.DEMO_WIDTH for t in drawn]
+    rec.log(f"{ROOT}/ee", rr.LineStrips3D(
+        [paths[t.episode_id] for t in drawn],
+        colors=style.tier_colors([t.tier for t in drawn], n_tiers),
+        radii=[rr.components.Radius.ui_points(w) for w in widths],
+        labels=[f"{t.episode_id} ({'proposal' if t.is_proposal else 'demo'})" for t in drawn],
+        show_labels=False), static=True)
 
 
 def log_trajectories(rec: rr.RecordingStream, trajectories: Sequence[Trajectory],
@@ -89,24 +125,15 @@ def log_trajectories(rec: rr.RecordingStream, trajectories: Sequence[Trajectory]
             topic of its MCAP), used when neither pose channels nor ``chain`` give them.
     """
     n_tiers = len(tiers)
+    log_joint_series(rec, trajectories, channels, n_tiers)
+    paths = {}
     for t in trajectories:
-        steps = np.arange(t.Y.shape[0])
-        for j, name in enumerate(channels):
-            path = rr.new_entity_path([ROOT, "joints", name, t.episode_id])
-            rec.log(path, _series_style(t, n_tiers), static=True)
-            rec.send_columns(path, indexes=[rr.TimeColumn("phase", sequence=steps)],
-                             columns=rr.Scalars.columns(scalars=t.Y[:, j]))
         P = ee_positions(t.Y, channels, chain)
         if P is None and ee_override:
             P = ee_override.get(t.episode_id)
         if P is not None:
-            radius = rr.components.Radius.ui_points(
-                style.PROPOSAL_WIDTH if t.is_proposal else style.DEMO_WIDTH)
-            kind = "proposal" if t.is_proposal else "demo"
-            rec.log(rr.new_entity_path([ROOT, "ee", t.episode_id]),
-                    rr.LineStrips3D([P], colors=[style.tier_colors([t.tier], n_tiers)[0]],
-                                    radii=[radius], labels=[f"{t.episode_id} ({kind})"]),
-                    static=True)
+            paths[t.episode_id] = P
+    log_ee_paths(rec, paths, trajectories, n_tiers)
     if chain is not None:
         log_robot(rec, chain, animate)
 

@@ -1,0 +1,180 @@
+"""Pictures of a recording in the real Rerun viewer, running headless (software Vulkan is enough).
+
+:class:`HeadlessViewer` starts ``rerun --headless --renderer vulkan --window-size WxH`` on a free
+port, drives it with ``rerun.experimental.ViewerClient`` (open a file, wait until it has loaded, set
+the timeline, take a picture of the whole viewer or of one view) and stops it. It waits for the
+data: the viewer's own ``--screenshot-to`` takes its picture a fixed ten frames after start, while a
+file opened through the Viewer catalog is still being registered, and then shows "Data source
+finished without loading a recording" or empty views.
+
+``python -m ordirl_batch.view.screenshots --campaign C --out docs/images`` writes the README's
+pictures (``make screenshots``); ``tests/test_view_screenshots.py`` checks the same pictures.
+"""
+
+from __future__ import annotations
+
+import ctypes.util
+import io
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+VULKAN_PACKAGE = "mesa-vulkan-drivers"
+WINDOW = (1600, 1000)  # logical points; pictures are this size (pixels_per_point 1)
+_ICD_DIRS = ("/usr/share/vulkan/icd.d", "/etc/vulkan/icd.d", "/usr/local/share/vulkan/icd.d")
+
+
+class ViewerError(RuntimeError):
+    """The headless viewer could not be started or did not load the recording in time."""
+
+
+def vulkan_missing() -> str | None:
+    """Why no Vulkan adapter can be had here (one line), or ``None`` when one can.
+
+    An adapter needs the Vulkan loader (``libvulkan.so.1``) and at least one installable client
+    driver manifest (``icd.d/*.json``; ``mesa-vulkan-drivers`` installs lavapipe's).
+    """
+    hint = f"no Vulkan adapter: install {VULKAN_PACKAGE} (apt-get install -y {VULKAN_PACKAGE})"
+    if ctypes.util.find_library("vulkan") is None:
+        return hint
+    icds = [p for d in _ICD_DIRS if Path(d).is_dir() for p in Path(d).glob("*.json")]
+    if not icds and not os.environ.get("VK_ICD_FILENAMES"):
+        return hint
+    return None
+
+
+def _rerun_exe() -> str:
+    beside = Path(sys.executable).with_name("rerun")
+    exe = str(beside) if beside.is_file() else shutil.which("rerun")
+    if exe is None:
+        raise ViewerError("no `rerun` executable (pip install rerun-sdk)")
+    return exe
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def png_to_array(png: bytes) -> np.ndarray:
+    """A PNG's pixels, ``(H, W, 3)`` uint8."""
+    from PIL import Image
+
+    return np.asarray(Image.open(io.BytesIO(png)).convert("RGB"))
+
+
+@dataclass(frozen=True)
+class ViewInfo:
+    """One view of the blueprint on screen: its id, class (``2D``, ``TimeSeries``...) and title."""
+
+    view_id: str
+    view_class: str
+    name: str
+
+
+class HeadlessViewer:
+    """A headless Rerun viewer of ``size`` points, for ``with HeadlessViewer() as v: ...``."""
+
+    def __init__(self, size: tuple[int, int] = WINDOW, timeout: float = 60.0):
+        self.size, self.timeout = size, timeout
+        self._log = tempfile.NamedTemporaryFile(prefix="rerun-headless-", suffix=".log",
+                                                delete=False)
+        self.port = _free_port()
+        cmd = [_rerun_exe(), "--headless", "--renderer", "vulkan", "--window-size",
+               f"{size[0]}x{size[1]}", "--port", str(self.port), "--hide-welcome-screen"]
+        env = dict(os.environ, RERUN_ANALYTICS="0" if "RERUN_ANALYTICS" not in os.environ
+                   else os.environ["RERUN_ANALYTICS"])
+        self._proc = subprocess.Popen(cmd, stdout=self._log, stderr=subprocess.STDOUT,
+                                      stdin=subprocess.DEVNULL, env=env, start_new_session=True)
+        try:
+            self.client = self._connect()
+        except BaseException:
+            self.close()
+            raise
+
+    def _fail(self, what: str) -> ViewerError:
+        self._log.flush()
+        tail = Path(self._log.name).read_text(errors="replace").strip().splitlines()[-3:]
+        return ViewerError(f"{what}: {' | '.join(tail) or 'no output'}")
+
+    def _connect(self):
+        from rerun.experimental import ViewerClient
+
+        deadline = time.monotonic() + self.timeout
+        while time.monotonic() < deadline:
+            if self._proc.poll() is not None:
+                raise self._fail(f"the viewer exited with code {self._proc.returncode}")
+            try:
+                client = ViewerClient.connect(f"rerun+http://127.0.0.1:{self.port}/proxy")
+                client.get_state()
+                return client
+            except Exception:  # noqa: BLE001 - not listening yet
+                time.sleep(0.1)
+        raise self._fail("the viewer did not answer")
+
+    def open(self, rrd: str | Path) -> None:
+        """Open ``rrd`` and wait until its chunk index has arrived and no source is loading."""
+        self.client.open(str(Path(rrd).resolve()))
+        deadline = time.monotonic() + self.timeout
+        while time.monotonic() < deadline:
+            state = self.client.get_state()
+            if state.recordings and not state.loading and state.views:
+                return
+            time.sleep(0.1)
+        raise self._fail(f"{rrd} did not load within {self.timeout:.0f} s")
+
+    def errors(self) -> list[str]:
+        """The viewer's ERROR log lines so far (a failed load is one)."""
+        return [e.message for e in self.client.get_logs() if e.level == "ERROR"]
+
+    def views(self) -> list[ViewInfo]:
+        """The views of the blueprint on screen."""
+        return [ViewInfo(v.view_id, v.view_class, v.name) for v in self.client.get_state().views]
+
+    def set_time(self, timeline: str, sequence: int) -> None:
+        """Move the cursor of ``timeline`` (made the active one) to ``sequence``, paused."""
+        self.client.set_time(timeline, sequence=sequence, play_state="paused")
+
+    def picture(self, view_id: str | None = None) -> np.ndarray:
+        """The whole viewer (or one view) once it stops changing, ``(H, W, 3)`` uint8.
+
+        Chunks arrive on demand after the open, so a picture is taken again until two in a row
+        agree (at most ``timeout`` seconds).
+        """
+        last = png_to_array(self.client.take_screenshot(view_id))
+        deadline = time.monotonic() + self.timeout
+        while time.monotonic() < deadline:
+            time.sleep(0.3)
+            now = png_to_array(self.client.take_screenshot(view_id))
+            if now.shape == last.shape and np.array_equal(now, last):
+                return now
+            last = now
+        return last
+
+    def close(self) -> None:
+        """Stop the viewer (its whole process group) and remove its log."""
+        if self._proc.poll() is None:
+            try:
+                os.killpg(self._proc.pid, signal.SIGTERM)
+                self._proc.wait(timeout=10)
+            except (ProcessLookupError, subprocess.TimeoutExpired):
+                os.killpg(self._proc.pid, signal.SIGKILL)
+                self._proc.wait(timeout=10)
+        self._log.close()
+        Path(self._log.name).unlink(missing_ok=True)
+
+    def __enter__(self) -> HeadlessViewer:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
