@@ -20,6 +20,7 @@ from tests.fixtures.view import (
     GRID,
     N_DEMOS,
     N_PROPOSALS,
+    bar_chart,
     depth_image,
     ee_ids,
     ee_strip,
@@ -174,37 +175,45 @@ def test_fit_diagnostics_per_iteration(recorded, full_campaign):
     _, rrd, model, m, df, _ = recorded
     t = np.array(tier_index(df))
     it = df["iteration"].to_numpy()
-    mt = rrd["/fit/mean_tier"]
-    assert [tm["iteration"] for tm, _ in mt.columns["Scalars:scalars"]] == [0, 1]
-    np.testing.assert_allclose([v[0] for v in mt.values("Scalars:scalars")],
-                               [t[it == 0].mean(), t[it == 1].mean()])
+    assert all(rrd[p].static for p in rrd.under("/fit"))  # the same on every timeline
+    x, y = bar_chart(rrd["/fit/mean_tier"])
+    assert x == [0, 1]
+    np.testing.assert_allclose(y, [t[it == 0].mean(), t[it == 1].mean()])
     ls = model.reward.hyperparameters["lengthscale"]
     for i, v in enumerate(ls):
-        got = rrd[f"/fit/lengthscale/z{i}"].values("Scalars:scalars")
-        assert got[-1][0] == pytest.approx(v)
-    # One point per fit: the first fit (kept with batch 1) and the saved one.
+        x, y = bar_chart(rrd[f"/fit/lengthscale/z{i}"])
+        assert y[-1] == pytest.approx(v)
+        assert round(x[-1]) == model.metadata["iteration"]  # side by side around the iteration
+    # One bar per fit: the first fit (kept with batch 1) and the saved one.
     first = json.loads((Campaign(full_campaign).iteration_dir(1) / "model" /
                         "metadata.json").read_text())
-    elbo = rrd["/fit/elbo"].values("Scalars:scalars")
-    assert [tm["iteration"] for tm, _ in rrd["/fit/elbo"].columns["Scalars:scalars"]] == \
-        [first["iteration"], model.metadata["iteration"]] == [0, 1]
-    assert elbo[0][0] == pytest.approx(first["elbo"])
-    assert elbo[-1][0] == pytest.approx(model.metadata["elbo"])
-    acc = rrd["/fit/kfold_accuracy"].values("Scalars:scalars")[-1][0]
+    x, elbo = bar_chart(rrd["/fit/elbo"])
+    assert x == [first["iteration"], model.metadata["iteration"]] == [0, 1]
+    assert elbo[0] == pytest.approx(first["elbo"])
+    assert elbo[-1] == pytest.approx(model.metadata["elbo"])
+    acc = bar_chart(rrd["/fit/kfold_accuracy"])[1][-1]
     assert acc == pytest.approx(model.metadata["kfold"]["accuracy"])
     text = rrd["/fit/summary"].values("TextDocument:text")[0][0]
     assert f"{model.metadata['elbo']:.4g}" in text and f"| 1 | {t[it == 1].mean():.3f} |" in text
 
 
 def test_blueprint_lays_out_every_part(recorded):
-    report, rrd, *_ = recorded
+    report, rrd, model, *_ = recorded
     names = set(rrd.view_names)
-    assert {"end-effector paths", "latent space", "proposals", "ELBO", "lengthscales",
-            "fit summary"} <= names
+    # The robot replays the executed proposal of highest predicted reward, and says which.
+    mean, _ = model.reward.predict(np.asarray(model.Z))
+    props = [k for k, e in enumerate(model.episode_ids) if e.startswith("it")]
+    best = model.episode_ids[max(props, key=lambda k: mean[k])]
+    assert f"robot replaying {best}; end-effector paths, colour = tier" in names
+    assert {"batch 2 proposals", "mean tier per iteration", "k-fold accuracy per fit",
+            "ELBO per fit", "lengthscales per fit (z0, z1, ...)", "fit summary",
+            "reward summary"} <= names
+    assert any(n.startswith("latent space: tier colour") for n in names)
     assert rrd.time_panel_timeline == "phase"
     for s in report.reward_slices:
-        assert {f"reward mean {s}", f"reward std {s}", f"expected tier {s}", f"UCB {s}",
-                f"kappa {s}"} <= names
+        p = s.replace("_", "-")
+        assert {f"reward mean {p}", f"reward std {p}", f"expected tier {p}",
+                f"UCB of batch 2 first pick, {p}", f"kappa (Eq. 8), {p}"} <= names
 
 
 def test_two_dimensional_latent_space_is_drawn_whole(ingested_campaign, copy_campaign, tmp_path):
@@ -224,7 +233,7 @@ def test_two_dimensional_latent_space_is_drawn_whole(ingested_campaign, copy_cam
     assert np.all((px > 0.5) & (px < GRID - 0.5))
     assert depth_image(rrd["/reward/z0_z1/mean"]).shape == (GRID, GRID)
     assert not rrd.under("/proposals")
-    assert "latent space" in rrd.view_names
+    assert any(n.startswith("latent space") for n in rrd.view_names)
 
 
 def test_episodes_ingested_after_the_fit_are_left_out_of_the_latent_space(stale_campaign,

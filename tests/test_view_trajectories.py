@@ -12,7 +12,7 @@ from ordirl_batch import promp
 from ordirl_batch.campaign import Campaign, tier_index
 from ordirl_batch.view import style
 from ordirl_batch.view.recording import build_recording, write_recording
-from tests.fixtures.view import N_DEMOS, ee_ids, ee_strip, joint_series, read_rrd
+from tests.fixtures.view import N_DEMOS, bar_chart, ee_ids, ee_strip, joint_series, read_rrd
 
 
 @pytest.fixture(scope="module")
@@ -82,12 +82,14 @@ def test_robot_model_is_loaded_and_plays_the_best_episode(ingested_campaign, rec
     assert root.values("Transform3D:child_frame") == [["lbr_iiwa_link_0"]]
 
 
-def test_no_model_means_no_latent_or_reward_but_a_note(recording):
+def test_no_model_means_no_latent_or_reward_but_a_note(ingested_campaign, recording):
     report, rrd = recording
     assert not rrd.under("/latent") and not rrd.under("/reward") and not rrd.under("/proposals")
     assert any("no saved model" in n for n in report.notes)
-    # Mean tier of the demonstrations is still a fit diagnostic at iteration 0.
-    assert rrd["/fit/mean_tier"].timelines == {"iteration"}
+    # Mean tier of the demonstrations is still a fit diagnostic: one bar at iteration 0.
+    m, df = _dataset(ingested_campaign)
+    x, y = bar_chart(rrd["/fit/mean_tier"])
+    assert x == [0] and y == pytest.approx([np.mean(tier_index(df))])
 
 
 def test_default_path_and_same_campaign_same_recording_id(ingested_campaign, copy_campaign):

@@ -1,14 +1,18 @@
-"""The default layout of the recording (a ``rerun.blueprint.Blueprint``).
+"""The default layout of the recording (a ``rerun.blueprint.Blueprint``), sized for 1600x1000.
 
-Three columns: on the left what the robot did (end-effector paths and robot model in 3D over the
-joint time series, one tab per channel); in the middle the latent space (episodes and the current
-batch) over the proposals (table and acquisition surface); on the right the reward model (mean,
-std and expected tier per slice, one tab each) over the fit diagnostics.
+Three columns, each a large view over a tab group: on the left what the robot did (the robot
+replaying the best episode among every end-effector path, over the joint angles, one tab per
+channel); in the middle the latent space (episodes and the last batch) over the proposals (table
+and acquisition surface); on the right the reward model (mean, std and expected tier, one tab
+each, every slice in it) over the fit diagnostics. The side panels start collapsed so the views
+get the window. Every view shows data on the default ``phase`` timeline: the latent points,
+proposals and reward show the campaign's latest state there and the fit diagnostics are static
+bar charts over the iterations; the ``iteration`` timeline (0: the demonstrations) replays how
+the campaign grew.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from dataclasses import dataclass
 
 import rerun as rr
@@ -28,6 +32,8 @@ class Layout:
         acquisition_slices: names of the acquisition slices (empty when no surface is drawn).
         has_kappa: an Eq. (8) kappa image is logged beside the UCB.
         has_ee: end-effector paths are logged.
+        robot_plays: the episode the robot model replays (``None``: no robot model).
+        last_batch: the iteration of the last proposal batch (``None``: no batch yet).
     """
 
     channels: tuple[str, ...]
@@ -36,57 +42,76 @@ class Layout:
     acquisition_slices: tuple[str, ...] = ()
     has_kappa: bool = False
     has_ee: bool = False
+    robot_plays: str | None = None
+    last_batch: int | None = None
 
 
-_TITLES = {"mean": "reward mean", "std": "reward std", "expected_tier": "expected tier"}
+TITLES = {"mean": "reward mean", "std": "reward std", "expected_tier": "expected tier"}
+_NO_LEGEND = rrb.PlotLegend(visible=False)  # one entry per episode would cover the plot
+
+
+def _pretty(s: str) -> str:
+    """``z0_z1`` -> ``z0-z1`` (slice names in titles)."""
+    return s.replace("_", "-")
 
 
 def _trajectories(layout: Layout) -> rrb.Container:
     series = rrb.Tabs(*[rrb.TimeSeriesView(origin=rr.new_entity_path(["trajectories", "joints", c]),
-                                           name=c) for c in layout.channels],
-                      name="joint trajectories")
-    if not layout.has_ee:
+                                           name=c, plot_legend=_NO_LEGEND)
+                        for c in layout.channels],
+                      name="joint angles over the movement (phase 0-100)")
+    if not layout.has_ee and layout.robot_plays is None:
         return rrb.Vertical(series, name="trajectories")
-    space = rrb.Spatial3DView(origin="/trajectories", name="end-effector paths",
+    title = "end-effector paths, colour = tier"
+    if layout.robot_plays is not None:
+        title = f"robot replaying {layout.robot_plays}; {title}"
+    space = rrb.Spatial3DView(origin="/trajectories", name=title,
                               contents=["/trajectories/ee/**", "/trajectories/robot/**"])
     return rrb.Vertical(space, series, row_shares=[3, 2], name="trajectories")
 
 
 def _latent(layout: Layout) -> rrb.Container:
     view = rrb.Spatial3DView if layout.latent_3d else rrb.Spatial2DView
-    latent = view(origin="/", name="latent space", contents=["/latent/**", "/proposals/points"])
+    latent = view(origin="/", name="latent space: tier colour (red worst, green best), "
+                                   "large = proposal",
+                  contents=["/latent/**", "/proposals/points"])
+    batch = "" if layout.last_batch is None else f"batch {layout.last_batch} "
     tabs: list[rrb.View | rrb.Container] = [
-        rrb.TextDocumentView(origin="/proposals/table", name="proposals")]
+        rrb.TextDocumentView(origin="/proposals/table", name=f"{batch}proposals")]
     for s in layout.acquisition_slices:
-        images = [rrb.Spatial2DView(origin=f"/proposals/acquisition/{s}", name=f"UCB {s}",
+        images = [rrb.Spatial2DView(origin=f"/proposals/acquisition/{s}",
+                                    name=f"UCB of {batch}first pick, {_pretty(s)}",
                                     contents=["$origin/ucb", "$origin/points"])]
         if layout.has_kappa:
             images.append(rrb.Spatial2DView(origin=f"/proposals/acquisition/{s}",
-                                            name=f"kappa {s}",
+                                            name=f"kappa (Eq. 8), {_pretty(s)}",
                                             contents=["$origin/kappa", "$origin/points"]))
-        tabs.append(rrb.Horizontal(*images, name=f"acquisition {s}"))
+        tabs.append(rrb.Horizontal(*images, name=f"acquisition {_pretty(s)}"))
     return rrb.Vertical(latent, rrb.Tabs(*tabs, name="proposals"), row_shares=[3, 2],
                         name="latent space")
 
 
 def _reward(layout: Layout) -> rrb.Container:
     fit = rrb.Tabs(
-        rrb.TimeSeriesView(origin="/fit", name="tier and accuracy",
-                           contents=["/fit/mean_tier", "/fit/kfold_accuracy",
-                                     "/fit/train_accuracy"]),
-        rrb.TimeSeriesView(origin="/fit/elbo", name="ELBO"),
-        rrb.TimeSeriesView(origin="/fit/lengthscale", name="lengthscales"),
+        rrb.BarChartView(origin="/fit/mean_tier", name="mean tier per iteration"),
+        rrb.BarChartView(origin="/fit/kfold_accuracy", name="k-fold accuracy per fit"),
+        rrb.BarChartView(origin="/fit/elbo", name="ELBO per fit"),
+        rrb.BarChartView(origin="/fit/lengthscale", name="lengthscales per fit (z0, z1, ...)"),
         rrb.TextDocumentView(origin="/fit/summary", name="fit summary"),
         name="fit diagnostics")
     if not layout.reward_slices:
         return rrb.Vertical(fit, name="reward")
     tabs = []
     for q in QUANTITIES:
-        views = [rrb.Spatial2DView(origin=f"/reward/{s}", name=f"{_TITLES[q]} {s}",
-                                   contents=[f"$origin/{q}", "$origin/points"])
-                 for s in layout.reward_slices]
-        tabs.append(rrb.Horizontal(*views, name=_TITLES[q]))
-    tabs.append(rrb.TextDocumentView(origin="/reward/summary", name="summary"))
+        views: list[rrb.View] = [
+            rrb.Spatial2DView(origin=f"/reward/{s}", name=f"{TITLES[q]} {_pretty(s)}",
+                              contents=[f"$origin/{q}", "$origin/points"])
+            for s in layout.reward_slices]
+        if len(views) > 1:  # a 2 x 2 grid: the slices and the reward summary
+            views.append(rrb.TextDocumentView(origin="/reward/summary", name="reward summary"))
+            tabs.append(rrb.Grid(*views, grid_columns=2, name=TITLES[q]))
+        else:
+            tabs.append(rrb.Horizontal(*views, name=TITLES[q]))
     return rrb.Vertical(rrb.Tabs(*tabs, name="reward"), fit, row_shares=[3, 2], name="reward")
 
 
@@ -95,23 +120,9 @@ def build_blueprint(layout: Layout) -> rrb.Blueprint:
     return rrb.Blueprint(
         rrb.Horizontal(_trajectories(layout), _latent(layout), _reward(layout),
                        column_shares=[1, 1, 1]),
-        # The trajectories play on `phase`; latent points and proposals show their latest state
-        # there too. Switch to `iteration` to scrub the campaign and plot the fit diagnostics.
-        rrb.TimePanel(state="expanded", timeline="phase"),
+        rrb.BlueprintPanel(state="collapsed"),
+        rrb.SelectionPanel(state="collapsed"),
+        # `phase` plays the robot's movement; `iteration` replays the campaign from iteration 0.
+        rrb.TimePanel(state="collapsed", timeline="phase"),
         collapse_panels=False,
     )
-
-
-def view_names(layout: Layout) -> Sequence[str]:
-    """The names of the views :func:`build_blueprint` lays out (for the CLI report and tests)."""
-    names = ["end-effector paths"] if layout.has_ee else []
-    names += list(layout.channels) + ["latent space", "proposals"]
-    for s in layout.acquisition_slices:
-        names.append(f"UCB {s}")
-        if layout.has_kappa:
-            names.append(f"kappa {s}")
-    for q in QUANTITIES if layout.reward_slices else ():
-        names += [f"{_TITLES[q]} {s}" for s in layout.reward_slices]
-    if layout.reward_slices:
-        names.append("summary")
-    return names + ["tier and accuracy", "ELBO", "lengthscales", "fit summary"]

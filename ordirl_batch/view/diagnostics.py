@@ -1,15 +1,18 @@
-"""``/fit``: fit diagnostics as scalars on the ``iteration`` timeline.
+"""``/fit``: fit diagnostics as bar charts over the campaign's iterations.
 
 ``/fit/mean_tier`` is the mean tier index of the labelled episodes of each iteration (0: the
 demonstrations, ``k``: batch ``k``), the paper's Table II measure of a batch. The model's own
-figures (ELBO, k-fold accuracy, ARD lengthscales, output scale) are logged at the iteration of
-each fit the saved model's metadata records.
+figures (ELBO, k-fold accuracy, ARD lengthscales, output scale) are one bar at the iteration of
+each fit the saved model and the batches' model copies record.
 
-A static ``/fit/summary`` table repeats the figures, readable on any timeline.
+Every chart is static, with the iterations as its abscissa, so that it reads the same on the
+``phase`` timeline (the default) and on ``iteration``. A static ``/fit/summary`` table repeats the
+figures.
 
-Entities (``Scalars`` on ``iteration``, ``SeriesLines`` / ``SeriesPoints`` style static):
+Entities (``BarChart`` static, ``abscissa`` = iteration):
     ``/fit/mean_tier``, ``/fit/elbo``, ``/fit/kfold_accuracy``, ``/fit/kfold_log_likelihood``,
-    ``/fit/train_accuracy``, ``/fit/outputscale``, ``/fit/lengthscale/z<i>``.
+    ``/fit/train_accuracy``, ``/fit/outputscale``, ``/fit/lengthscale/z<i>`` (bars of dimension
+    ``i`` side by side with the others: abscissa ``iteration + offset``, width ``0.8 / q``).
 """
 
 from __future__ import annotations
@@ -47,17 +50,15 @@ def mean_tier_per_iteration(tier: np.ndarray, iteration: np.ndarray) -> dict[int
     return out
 
 
-def _scalar(rec: rr.RecordingStream, path: str, name: str, points: Sequence[tuple[int, float]],
-            color: Sequence[int]) -> None:
+def _bars(rec: rr.RecordingStream, path: str, points: Sequence[tuple[int, float]],
+          color: Sequence[int], offset: float = 0.0, width: float = 0.8) -> None:
+    """A static bar chart of ``(iteration, value)`` points (nothing when there are none)."""
     if not points:
         return
-    rec.log(path, rr.SeriesLines(colors=[color], names=[name]), static=True)
-    rec.log(path, rr.SeriesPoints(colors=[color], names=[name], markers=["circle"],
-                                  marker_sizes=[4.0]), static=True)
-    its = np.asarray([p[0] for p in points], dtype=np.int64)
+    its = np.asarray([p[0] for p in points], dtype=np.float64) + offset
     vals = np.asarray([p[1] for p in points], dtype=np.float64)
-    rec.send_columns(path, indexes=[rr.TimeColumn("iteration", sequence=its)],
-                     columns=rr.Scalars.columns(scalars=vals))
+    rec.log(path, rr.BarChart(vals, abscissa=its, widths=np.full(len(vals), width),
+                              color=color), static=True)
 
 
 def _fmt(v: float | None) -> str:
@@ -89,27 +90,23 @@ def log_diagnostics(rec: rr.RecordingStream, tier: np.ndarray, iteration: np.nda
         fits: the model's figures, one per recorded fit.
     """
     mt = mean_tier_per_iteration(tier, iteration)
-    _scalar(rec, f"{ROOT}/mean_tier", "mean tier", sorted(mt.items()), (44, 160, 44))
+    _bars(rec, f"{ROOT}/mean_tier", sorted(mt.items()), (44, 160, 44))
     fits = sorted(fits, key=lambda f: f.iteration)
-    _scalar(rec, f"{ROOT}/elbo", "ELBO",
-            [(f.iteration, f.elbo) for f in fits if f.elbo is not None], (31, 119, 180))
-    _scalar(rec, f"{ROOT}/kfold_accuracy", "k-fold accuracy",
-            [(f.iteration, f.kfold_accuracy) for f in fits if f.kfold_accuracy is not None],
-            (148, 103, 189))
-    _scalar(rec, f"{ROOT}/kfold_log_likelihood", "k-fold log-likelihood",
-            [(f.iteration, f.kfold_log_likelihood) for f in fits
-             if f.kfold_log_likelihood is not None], (23, 190, 207))
-    _scalar(rec, f"{ROOT}/train_accuracy", "training accuracy",
-            [(f.iteration, f.train_accuracy) for f in fits if f.train_accuracy is not None],
-            (188, 189, 34))
-    _scalar(rec, f"{ROOT}/outputscale", "output scale",
-            [(f.iteration, f.outputscale) for f in fits if f.outputscale is not None],
-            (140, 86, 75))
+
+    def figure(name: str) -> list[tuple[int, float]]:
+        return [(f.iteration, getattr(f, name)) for f in fits if getattr(f, name) is not None]
+
+    _bars(rec, f"{ROOT}/elbo", figure("elbo"), (31, 119, 180))
+    _bars(rec, f"{ROOT}/kfold_accuracy", figure("kfold_accuracy"), (148, 103, 189))
+    _bars(rec, f"{ROOT}/kfold_log_likelihood", figure("kfold_log_likelihood"), (23, 190, 207))
+    _bars(rec, f"{ROOT}/train_accuracy", figure("train_accuracy"), (188, 189, 34))
+    _bars(rec, f"{ROOT}/outputscale", figure("outputscale"), (140, 86, 75))
     rec.log(f"{ROOT}/summary", rr.TextDocument(summary(mt, fits),
                                                media_type=rr.MediaType.MARKDOWN), static=True)
     q = max((len(f.lengthscales) for f in fits), default=0)
     palette = [(31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189)]
+    width = 0.8 / max(q, 1)
     for i in range(q):
-        _scalar(rec, f"{ROOT}/lengthscale/z{i}", f"lengthscale z{i}",
-                [(f.iteration, f.lengthscales[i]) for f in fits if len(f.lengthscales) > i],
-                palette[i % len(palette)])
+        _bars(rec, f"{ROOT}/lengthscale/z{i}",
+              [(f.iteration, f.lengthscales[i]) for f in fits if len(f.lengthscales) > i],
+              palette[i % len(palette)], offset=-0.4 + (i + 0.5) * width, width=width)

@@ -159,6 +159,23 @@ def _reward_part(model, grid_size: int) -> tuple[list, tuple[int, ...], np.ndarr
     return values, dims, mean_at_Z, anchor
 
 
+def _best_episode(trajs: list[Trajectory], rows: np.ndarray, iteration: np.ndarray,
+                  mean_at_Z: np.ndarray | None, tier: np.ndarray) -> Trajectory | None:
+    """The episode the robot model replays: the executed proposal of highest predicted reward
+    (a demonstration when the model has no proposal yet), else the best-tier demonstration.
+
+    ``rows`` (N_model,) are the model's dataset rows, ``iteration`` and ``mean_at_Z`` (N_model,)
+    their iteration and predicted mean; ``tier`` (N,) the dataset's tier index.
+    """
+    if mean_at_Z is not None and len(rows):
+        pool = np.flatnonzero(iteration > 0)
+        pool = pool if pool.size else np.arange(len(rows))
+        return trajs[int(rows[pool[np.argmax(mean_at_Z[pool])]])]
+    if len(tier):
+        return trajs[int(np.argmax(tier))]
+    return None
+
+
 def _recording_id(data: ViewData) -> str:
     """Same campaign state, same recording id (the viewer then replaces, not duplicates, it)."""
     h = data.model.model_hash if data.model is not None else ""
@@ -212,11 +229,7 @@ def build_recording(campaign_dir: str | Path, out_path: str | Path | None = None
     # The model's episodes (dataset rows; episodes ingested after the fit are not among them).
     rows = data.model_rows if model is not None else np.zeros(0, dtype=np.int64)
     m_ids, m_tier, m_it = [ep.ids[r] for r in rows], ep.tier[rows], ep.iteration[rows]
-    best = None  # the episode the robot model plays: highest predicted reward, else tier
-    if mean_at_Z is not None:
-        best = trajs[int(rows[anchor])]
-    elif len(ep):
-        best = trajs[int(np.argmax(ep.tier))]
+    best = _best_episode(trajs, rows, m_it, mean_at_Z, ep.tier)
     # Each batch's surface comes from the model that proposed it, over its latent space; Eq. (8)
     # counts that model's labelled samples (the Data of Algorithm 1), as `propose` does.
     proposing = _proposing_models(data, report.notes)
@@ -235,7 +248,9 @@ def build_recording(campaign_dir: str | Path, out_path: str | Path | None = None
     layout = Layout(channels=tuple(m.channels), latent_3d=len(dims) == 3,
                     reward_slices=layout_slices, acquisition_slices=acq_slices,
                     has_kappa=has_kappa, has_ee=chain is not None or bool(poses)
-                    or report.ee_source == "pose channels")
+                    or report.ee_source == "pose channels",
+                    robot_plays=None if chain is None or best is None else best.episode_id,
+                    last_batch=data.batches[-1].iteration if data.batches else None)
     tier_of = {i: int(t) for i, t in zip(ep.ids, ep.tier, strict=True) if t >= 0}
 
     def _write(tmp: Path) -> None:

@@ -161,6 +161,35 @@ class HeadlessViewer:
             last = now
         return last
 
+    def shown_views(self) -> list[ViewInfo]:
+        """The views on screen: the blueprint's tree from its root, one tab of each tab group
+        (the active one, else the first). Asking for a picture of a view behind a tab would
+        put an error toast over the next pictures."""
+        bp = self.client.get_blueprint().blueprint
+        by_id = {v.view_id.replace("-", ""): v for v in self.views()}
+        out: list[ViewInfo] = []
+
+        def walk(key: str) -> None:
+            if key.startswith("/view/"):
+                view = by_id.get(key.removeprefix("/view/").replace("-", ""))
+                if view is not None:
+                    out.append(view)
+                return
+            c = bp[key]["ContainerBlueprint"]
+            contents = c.get("contents", [])
+            contents = [contents] if isinstance(contents, str) else contents
+            if c.get("container_kind") == "Tabs" and contents:
+                contents = [c.get("active_tab", contents[0])]
+            for child in contents:
+                walk(child)
+
+        walk("/container/" + bp["/viewport"]["ViewportBlueprint"]["root_container"])
+        return out
+
+    def view_pictures(self) -> dict[str, np.ndarray]:
+        """Title -> picture of every view on screen (:meth:`shown_views`)."""
+        return {v.name: self.picture(v.view_id) for v in self.shown_views()}
+
     def close(self) -> None:
         """Stop the viewer (its whole process group) and remove its log."""
         if self._proc.poll() is None:
