@@ -9,6 +9,7 @@ import typer
 
 from cli.common import handles_errors, out, warn
 from ordirl_batch.ingest import IngestConfig, IngestReport, ingest
+from ordirl_batch.io.mcap_chunks import DEFAULT_MAX_CHUNK_BYTES
 
 
 @handles_errors
@@ -29,11 +30,22 @@ def ingest_command(
         help="time alignment: phase (linear normalisation) or dtw.")] = None,
     workers: Annotated[int, typer.Option(help="processes reading files.")] = 2,
     progress: Annotated[bool, typer.Option(help="progress bar on stderr.")] = True,
+    engine: Annotated[str, typer.Option(
+        help="where files are read: local (a process pool of --workers) or ray (Ray tasks; "
+             "needs pip install 'ordirl-batch[ray]').")] = "local",
+    ray_address: Annotated[str | None, typer.Option(
+        "--ray-address", help="an existing Ray cluster (e.g. ray://head:10001 or auto) for "
+                              "--engine ray; default: start a local Ray with this machine's "
+                              "cores, stopped afterwards.")] = None,
+    max_chunk_mb: Annotated[float, typer.Option(
+        "--max-chunk-mb", help="largest MCAP chunk accepted, uncompressed, MiB (bounds "
+                               "memory).")] = DEFAULT_MAX_CHUNK_BYTES / 2**20,
 ) -> None:
     """Read demonstrations and their tier labels into the campaign (re-running changes nothing)."""
     config = IngestConfig(
         tiers=None if tiers is None else tuple(tiers.split(",")), n_tiers=n_tiers,
-        n_basis=n_basis, align=align, topic=topic, workers=workers, progress=progress)
+        n_basis=n_basis, align=align, topic=topic, workers=workers, progress=progress,
+        engine=engine, ray_address=ray_address, max_chunk_mb=max_chunk_mb)
     report = ingest(logs, labels, campaign, config)
     for w in report.warnings:
         warn(w)

@@ -8,6 +8,8 @@ from pathlib import Path
 from ordirl_batch.errors import InputDataError
 from ordirl_batch.ingest.align import DEFAULT_REL_THRESHOLD
 from ordirl_batch.ingest.episode import DEFAULT_MIN_SAMPLES
+from ordirl_batch.ingest.pool import ENGINES
+from ordirl_batch.io.mcap_chunks import DEFAULT_MAX_CHUNK_BYTES
 from ordirl_batch.promp import DEFAULT_RIDGE
 
 ALIGN_METHODS = ("phase", "dtw")
@@ -33,8 +35,11 @@ class IngestConfig:
         rel_threshold: still = speed below this fraction of the peak speed (trimming).
         min_samples: fewest samples of motion; fewest messages a truncated file must keep.
         dtw_window: Sakoe-Chiba band of the DTW, as a fraction of ``n_phase``.
-        workers: processes reading files (1 = in this process).
+        workers: processes reading files (1 = in this process), engine ``local``.
         progress: show a rich progress bar on stderr.
+        engine: ``local`` (a process pool) or ``ray`` (Ray tasks; see ``ingest.pool``).
+        ray_address: an existing Ray cluster to use (``--engine ray``); None starts a local Ray.
+        max_chunk_mb: largest MCAP chunk accepted, uncompressed, in MiB (bounds memory).
     """
 
     tiers: tuple[str, ...] | None = None
@@ -49,6 +54,9 @@ class IngestConfig:
     dtw_window: float = 0.1
     workers: int = 2
     progress: bool = True
+    engine: str = "local"
+    ray_address: str | None = None
+    max_chunk_mb: float = DEFAULT_MAX_CHUNK_BYTES / 2**20
 
     def __post_init__(self) -> None:
         if self.tiers is not None:
@@ -74,6 +82,17 @@ class IngestConfig:
             raise InputDataError(f"dtw_window must be in (0, 1], got {self.dtw_window}")
         if self.workers < 1:
             raise InputDataError(f"workers must be >= 1, got {self.workers}")
+        if self.engine not in ENGINES:
+            raise InputDataError(f"--engine must be one of {', '.join(ENGINES)}, "
+                                 f"got {self.engine!r}")
+        if self.ray_address and self.engine != "ray":
+            raise InputDataError("--ray-address needs --engine ray")
+        if not self.max_chunk_mb > 0:
+            raise InputDataError(f"--max-chunk-mb must be > 0, got {self.max_chunk_mb}")
+
+    @property
+    def max_chunk_bytes(self) -> int:
+        return int(self.max_chunk_mb * 2**20)
 
     def requested_tiers(self) -> tuple[str, ...] | None:
         if self.tiers is not None:

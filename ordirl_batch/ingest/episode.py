@@ -14,6 +14,7 @@ import numpy as np
 
 from ordirl_batch.errors import InputDataError, McapInputError
 from ordirl_batch.ingest.align import DEFAULT_REL_THRESHOLD, moving_span, resample_phase
+from ordirl_batch.io.mcap_chunks import DEFAULT_MAX_CHUNK_BYTES
 from ordirl_batch.io.mcap_reader import read_episode
 
 DEFAULT_MIN_SAMPLES = 20  # fewest samples of motion we fit (and fewest a truncated file must keep)
@@ -29,6 +30,7 @@ class EpisodeSpec:
         n_basis: basis functions per channel (a demo needs at least this many samples of motion).
         rel_threshold: still = speed below this fraction of the peak speed.
         min_samples: fewest samples of motion, and fewest messages a truncated file must keep.
+        max_chunk_bytes: largest MCAP chunk accepted, uncompressed (``io.mcap_chunks``).
     """
 
     topic: str | None = None
@@ -36,6 +38,7 @@ class EpisodeSpec:
     n_basis: int = 12
     rel_threshold: float = DEFAULT_REL_THRESHOLD
     min_samples: int = DEFAULT_MIN_SAMPLES
+    max_chunk_bytes: int = DEFAULT_MAX_CHUNK_BYTES
 
     def __post_init__(self) -> None:
         if self.n_phase < 2:
@@ -94,7 +97,7 @@ def _rate_hz(t: np.ndarray) -> float:
 def process_file(path: str | Path, spec: EpisodeSpec) -> EpisodeData:
     """Read, check, trim and phase-resample one MCAP file. Raises an OrdirlError naming the file."""
     path = Path(path)
-    raw = read_episode(path, spec.topic)
+    raw = read_episode(path, spec.topic, max_chunk_bytes=spec.max_chunk_bytes)
     if raw.partial and raw.n_samples < spec.min_samples:
         raise McapInputError(f"truncated MCAP file: too little survives ({raw.n_samples} "
                              f"messages recovered, need >= {spec.min_samples})", path)

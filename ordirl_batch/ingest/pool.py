@@ -1,13 +1,30 @@
-"""Map the pure per-file work over files: a process pool, results in input order, a progress bar.
+"""Map the pure per-file work over files on an engine; results in input order, a progress bar that
+follows completions.
 
-The first error raised by any file (an OrdirlError, which pickles as its message) stops the map.
+Engines:
+- ``local``: a process pool on this machine (``workers`` processes; 1 = in this process). Each
+  worker dies with its parent: a kill -9 of ingest leaves no worker behind.
+- ``ray``: Ray tasks. ``ray_address`` connects to an existing cluster (the package must be
+  importable on its nodes and the files readable there); without it a local Ray with this
+  machine's cores is started, and stopped afterwards. A Ray already initialised in this process is
+  used as it is (and left running).
+
+Files go to the engine in batches (a task per file would cost more than the file). A batch stops
+at its first failing file. Whatever the engine, the error raised is the one of the first failing
+file in input order (later batches are cancelled, earlier ones awaited), as a serial loop would
+raise it; nothing else is returned, so the caller writes nothing.
 """
 
 from __future__ import annotations
 
+import logging
 import os
+import signal
+import sys
+import threading
+import time
 from collections.abc import Callable, Iterator, Sequence
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from pathlib import Path
 from typing import TypeVar
 
@@ -21,39 +38,171 @@ from rich.progress import (
     TimeRemainingColumn,
 )
 
+from ordirl_batch.errors import InputDataError, OrdirlError
+
 S = TypeVar("S")
 R = TypeVar("R")
 
-MIN_FILES_PER_WORKER = 4  # below this a pool costs more than it saves
+ENGINES = ("local", "ray")
+MIN_FILES_PER_WORKER = 4  # below this a local pool costs more than it saves
+BATCHES_PER_WORKER = 8  # enough for an even load and a moving bar
+MAX_BATCH = 64
+PARENT_POLL_S = 0.5
 
 
-def _results(fn: Callable[[Path, S], R], files: Sequence[Path], spec: S,
-             workers: int) -> Iterator[R]:
+def _run_batch(fn: Callable[[Path, S], R], files: Sequence[Path],
+               spec: S) -> tuple[list[R], OrdirlError | None]:
+    """``fn`` over ``files`` until the first OrdirlError, which is returned (not raised: it
+    reaches the caller as itself on every engine)."""
+    out = []
+    for f in files:
+        try:
+            out.append(fn(f, spec))
+        except OrdirlError as e:
+            return out, e
+    return out, None
+
+
+def _batches(files: Sequence[Path], slots: int) -> list[list[Path]]:
+    size = max(1, min(MAX_BATCH, len(files) // max(1, slots * BATCHES_PER_WORKER)))
+    return [list(files[i:i + size]) for i in range(0, len(files), size)]
+
+
+# --- local: a process pool whose workers die with their parent -----------------------------
+def _die_with_parent(parent: int) -> None:
+    """Worker initializer: exit when the parent goes (kill -9 included).
+
+    On Linux the kernel sends SIGKILL at once (``PR_SET_PDEATHSIG``); everywhere a thread polls
+    the parent pid. Without this a worker whose parent was killed waits on its call queue
+    forever (it holds the queue's other end itself).
+    """
+    if sys.platform.startswith("linux"):
+        try:
+            import ctypes
+
+            ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+        except OSError:
+            pass
+    if os.getppid() != parent:  # the parent died before the line above ran
+        os._exit(1)
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(PARENT_POLL_S)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="die-with-parent", daemon=True).start()
+
+
+def _local(fn, files: Sequence[Path], spec, workers: int) -> Iterator[tuple[int, list, object]]:
+    """Yield ``(batch index, results, error)`` as batches complete (in order when serial)."""
     workers = min(workers, os.cpu_count() or 1, max(1, len(files) // MIN_FILES_PER_WORKER))
+    batches = _batches(files, workers)
     if workers <= 1:
-        for f in files:
-            yield fn(f, spec)
+        for b, batch in enumerate(batches):
+            yield b, *_run_batch(fn, batch, spec)
         return
-    chunk = max(1, len(files) // (workers * 8))
-    pool = ProcessPoolExecutor(max_workers=workers)
+    pool = ProcessPoolExecutor(max_workers=workers, initializer=_die_with_parent,
+                               initargs=(os.getpid(),))
     try:
-        yield from pool.map(fn, files, [spec] * len(files), chunksize=chunk)
+        futures = {pool.submit(_run_batch, fn, batch, spec): b for b, batch in enumerate(batches)}
+        pending = set(futures)
+        while pending:
+            done, pending = wait(pending, return_when=FIRST_COMPLETED)
+            for fut in sorted(done, key=futures.get):
+                yield futures[fut], *fut.result()
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
 
 
+# --- ray -----------------------------------------------------------------------------------
+def _ray(fn, files: Sequence[Path], spec,
+         address: str | None) -> Iterator[tuple[int, list, object]]:
+    try:
+        import ray
+    except ImportError:
+        raise InputDataError("--engine ray needs Ray: pip install 'ordirl-batch[ray]'") from None
+    started = False
+    if not ray.is_initialized():
+        kwargs = dict(logging_level=logging.ERROR, log_to_driver=False)
+        try:
+            if address:
+                ray.init(address=address, **kwargs)
+            else:
+                ray.init(num_cpus=os.cpu_count() or 1, include_dashboard=False, **kwargs)
+        except (ConnectionError, RuntimeError, ValueError) as e:
+            where = f"the Ray cluster at {address!r}" if address else "a local Ray"
+            raise InputDataError(f"cannot start or reach {where} ({e})") from None
+        started = True
+    try:
+        slots = max(1, int(ray.cluster_resources().get("CPU", 1)))
+        task = ray.remote(num_cpus=1, max_retries=0)(_run_batch)
+        fn_ref, spec_ref = ray.put(fn), ray.put(spec)
+        refs = {task.remote(fn_ref, batch, spec_ref): b
+                for b, batch in enumerate(_batches(files, slots))}
+        pending = list(refs)
+        try:
+            while pending:
+                done, pending = ray.wait(pending, num_returns=1)
+                for ref in done:
+                    yield refs[ref], *ray.get(ref)
+        finally:
+            for ref in pending:  # an error or an interrupt: nothing more is needed
+                ray.cancel(ref, force=True)
+    finally:
+        if started:
+            ray.shutdown()
+
+
+# --- the map ---------------------------------------------------------------------------------
 def map_files(fn: Callable[[Path, S], R], files: Sequence[Path], spec: S, *, workers: int = 2,
-              progress: bool = True, description: str = "reading MCAP") -> list[R]:
-    """``[fn(f, spec) for f in files]``, on up to ``workers`` processes, with a bar on stderr."""
+              progress: bool = True, description: str = "reading MCAP", engine: str = "local",
+              ray_address: str | None = None) -> list[R]:
+    """``[fn(f, spec) for f in files]`` on ``engine``, with a bar on stderr (see module doc).
+
+    Raises the OrdirlError of the first failing file in input order.
+    """
+    if engine not in ENGINES:
+        raise InputDataError(f"--engine must be one of {', '.join(ENGINES)}, got {engine!r}")
+    if ray_address and engine != "ray":
+        raise InputDataError("--ray-address needs --engine ray")
     files = list(files)
-    if not progress or not files:
-        return list(_results(fn, files, spec, workers))
+    if not files:
+        return []
+    if engine == "local":
+        results = _local(fn, files, spec, workers)
+    else:
+        results = _ray(fn, files, spec, ray_address)
+    if not progress:
+        return _collect(results, None)
     columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
                TimeElapsedColumn(), TimeRemainingColumn())
-    out: list[R] = []
     with Progress(*columns, console=Console(stderr=True), transient=True) as bar:
         task = bar.add_task(description, total=len(files))
-        for r in _results(fn, files, spec, workers):
-            out.append(r)
-            bar.advance(task)
-    return out
+        return _collect(results, lambda n: bar.advance(task, n))
+
+
+def _collect(results: Iterator[tuple[int, list, object]],
+             advance: Callable[[int], None] | None) -> list:
+    """Gather batches in input order; the error of the earliest failing batch wins (batches
+    after it are not waited for)."""
+    got: dict[int, list] = {}
+    first_error: tuple[int, OrdirlError] | None = None
+    try:
+        for b, out, error in results:
+            if first_error is not None and b > first_error[0]:
+                continue
+            if error is not None:
+                first_error = (b, error)
+            got[b] = out
+            if advance is not None:
+                advance(len(out) + (error is not None))
+            if first_error is not None and all(i in got for i in range(first_error[0])):
+                break  # every earlier batch is in: this is the first error in input order
+    finally:
+        close = getattr(results, "close", None)
+        if close is not None:
+            close()  # stops the engine (cancels what is left)
+    if first_error is not None:
+        raise first_error[1]
+    return [r for b in sorted(got) for r in got[b]]

@@ -200,9 +200,10 @@ def ingest(paths: Sequence[str | Path], labels: str | Path | None, campaign_dir:
     n_phase = (manifest.n_phase if manifest else config.n_phase) or DEFAULT_N_PHASE
     spec = EpisodeSpec(topic=manifest.topic if manifest else config.topic, n_phase=n_phase,
                        n_basis=n_basis, rel_threshold=config.rel_threshold,
-                       min_samples=config.min_samples)
+                       min_samples=config.min_samples, max_chunk_bytes=config.max_chunk_bytes)
     eps = map_files(process_file, new_files, spec, workers=config.workers,
-                    progress=config.progress)
+                    progress=config.progress, engine=config.engine,
+                    ray_address=config.ray_address)
     note = None
     if manifest is None:
         first = eps[0]

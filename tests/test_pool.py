@@ -1,0 +1,130 @@
+"""The engines of ``ingest.pool``: the first error in input order on a real pool, workers that die
+with their parent (kill -9), and the Ray engine against the local one on a small set (one local
+Ray with 2 CPUs for the whole module)."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import numpy as np
+import polars as pl
+import psutil
+import pytest
+
+from ordirl_batch.errors import InputDataError, McapInputError
+from ordirl_batch.ingest import IngestConfig, ingest
+from ordirl_batch.ingest.pool import map_files
+from tests.fixtures.ingest import snapshot
+
+REPO = Path(__file__).resolve().parent.parent
+
+
+def _slow_or_failing(path: Path, spec: dict) -> str:
+    """Fails on the names in spec['fail'] after spec['delay'][name] seconds."""
+    time.sleep(spec["delay"].get(path.name, 0.0))
+    if path.name in spec["fail"]:
+        raise McapInputError("bad on purpose", path)
+    return path.name
+
+
+def test_first_error_in_input_order_on_a_real_pool():
+    files = [Path(f"f{i:02d}") for i in range(40)]
+    # f05 fails late, f30 fails at once: a pool sees f30 first, a serial loop raises f05
+    spec = {"fail": {"f05", "f30"}, "delay": {"f05": 0.5}}
+    for workers in (1, 2):
+        with pytest.raises(McapInputError, match=r"^f05: bad on purpose$"):
+            map_files(_slow_or_failing, files, spec, workers=workers, progress=False)
+    ok = map_files(_slow_or_failing, files, {"fail": set(), "delay": {"f03": 0.3}}, workers=2,
+                   progress=False)
+    assert ok == [f.name for f in files]  # input order although f03 finished last
+
+
+def test_unknown_engine_and_address_without_ray_are_one_line():
+    with pytest.raises(InputDataError, match="--engine must be one of local, ray"):
+        IngestConfig(engine="spark")
+    with pytest.raises(InputDataError, match="--ray-address needs --engine ray"):
+        IngestConfig(ray_address="auto")
+
+
+def test_workers_die_with_their_parent(tmp_path):
+    """kill -9 of the parent while its two workers run: both are gone within seconds."""
+    script = textwrap.dedent("""
+        import sys, time
+        from pathlib import Path
+        from ordirl_batch.ingest.pool import map_files
+
+        def slow(path, spec):
+            time.sleep(60)
+
+        if __name__ == "__main__":
+            map_files(slow, [Path(f"f{i}") for i in range(16)], None, workers=2,
+                      progress=False)
+    """)
+    (tmp_path / "run.py").write_text(script)
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    parent = subprocess.Popen([sys.executable, str(tmp_path / "run.py")], env=env)
+    try:
+        deadline = time.monotonic() + 60
+        workers = []
+        while time.monotonic() < deadline and parent.poll() is None:
+            workers = psutil.Process(parent.pid).children(recursive=True)
+            if len(workers) >= 2:
+                break
+            time.sleep(0.1)
+        assert len(workers) >= 2, "the pool never started"
+        os.kill(parent.pid, signal.SIGKILL)
+        parent.wait(10)
+        _, alive = psutil.wait_procs(workers, timeout=10)
+        for p in alive:  # a failing run must not leave them either
+            p.kill()
+        assert not alive, f"workers left behind: {[p.pid for p in alive]}"
+    finally:
+        if parent.poll() is None:
+            parent.kill()
+
+
+# --- Ray ---------------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def local_ray():
+    """One local Ray (2 CPUs) for the module: the engine uses it and leaves it running."""
+    ray = pytest.importorskip("ray")
+    import logging
+
+    ray.init(num_cpus=2, include_dashboard=False, logging_level=logging.ERROR,
+             log_to_driver=False)
+    yield ray
+    ray.shutdown()
+
+
+def test_ray_engine_equals_local(make_logs, tmp_path, local_ray):
+    logs = make_logs(n=12)
+    labels = logs / "labels.csv"
+    local, remote = tmp_path / "local", tmp_path / "ray"
+    ingest([logs], labels, local, IngestConfig(workers=2, progress=False))
+    ingest([logs], labels, remote, IngestConfig(engine="ray", progress=False))
+    a, b = pl.read_parquet(local / "dataset.parquet"), pl.read_parquet(remote / "dataset.parquet")
+    assert a.height == 12 and a.equals(b)  # frame-equal, same row order
+    assert json.loads((local / "manifest.json").read_text()) == \
+        json.loads((remote / "manifest.json").read_text())
+    assert local_ray.is_initialized()  # a Ray it did not start is left running
+
+    # A failing file: its path in the error, the campaign untouched, as with local.
+    bad = logs / "zz_bad.mcap"
+    bad.write_bytes(b"\x89MCAP0\r\n" + bytes(100))
+    before = snapshot(remote)
+    errors = []
+    for config in (IngestConfig(workers=2, progress=False),
+                   IngestConfig(engine="ray", progress=False)):
+        with pytest.raises(McapInputError) as e:
+            ingest([logs], labels, remote, config)
+        errors.append(str(e.value))
+    assert errors[0] == errors[1] and errors[0].startswith(str(bad))
+    assert snapshot(remote) == before
+    assert np.isfinite(a["recon_rmse"].to_numpy()).all()
