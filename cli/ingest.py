@@ -12,14 +12,31 @@ from ordirl_batch.ingest import IngestConfig, IngestReport, ingest
 from ordirl_batch.io.mcap_chunks import DEFAULT_MAX_CHUNK_BYTES
 
 
+def _names(text: str | None) -> tuple[str, ...] | None:
+    return None if text is None else tuple(text.split(","))
+
+
 @handles_errors
 def ingest_command(
-    logs: Annotated[list[Path], typer.Argument(help=".mcap files or folders of them.")],
+    logs: Annotated[list[Path], typer.Argument(
+        help=".mcap files, rosbag2 folders (`ros2 bag record` output: metadata.yaml + split "
+             "files), or folders holding them (searched recursively).")],
     labels: Annotated[Path | None, typer.Option(
         "--labels", help="labels table (.csv or .parquet): episode_id,tier[,rater,note].")] = None,
     campaign: Annotated[Path, typer.Option(help="campaign directory.")] = Path("campaign"),
-    topic: Annotated[str | None, typer.Option(
-        help="topic to read (default: found by schema name).")] = None,
+    topic: Annotated[list[str] | None, typer.Option(
+        help="topic to read (default: found by schema name); repeat it to read several arms "
+             "as one episode, e.g. --topic /left/joint_states --topic /right/joint_states.")
+    ] = None,
+    joints: Annotated[str | None, typer.Option(
+        help="names for joints recorded with empty JointState name arrays, comma separated, "
+             "every such topic in --topic order (default joint_0, joint_1, ...).")] = None,
+    episodes: Annotated[Path | None, typer.Option(
+        "--episodes", help="segments table (.csv): source,episode_id,start_s,end_s[,tier,rater]; "
+                           "cuts long recordings into episodes (seconds from the recording's "
+                           "first message).")] = None,
+    allow_still: Annotated[bool, typer.Option(
+        "--allow-still", help="keep recordings that barely move (refused by default).")] = False,
     tiers: Annotated[str | None, typer.Option(
         help="tier names, worst to best, comma separated (e.g. bad,medium,good).")] = None,
     n_tiers: Annotated[int | None, typer.Option(
@@ -43,10 +60,11 @@ def ingest_command(
 ) -> None:
     """Read demonstrations and their tier labels into the campaign (re-running changes nothing)."""
     config = IngestConfig(
-        tiers=None if tiers is None else tuple(tiers.split(",")), n_tiers=n_tiers,
-        n_basis=n_basis, align=align, topic=topic, workers=workers, progress=progress,
-        engine=engine, ray_address=ray_address, max_chunk_mb=max_chunk_mb)
-    report = ingest(logs, labels, campaign, config)
+        tiers=_names(tiers), n_tiers=n_tiers, n_basis=n_basis, align=align,
+        topics=tuple(topic) if topic else None, joints=_names(joints), allow_still=allow_still,
+        workers=workers, progress=progress, engine=engine, ray_address=ray_address,
+        max_chunk_mb=max_chunk_mb)
+    report = ingest(logs, labels, campaign, config, segments=episodes)
     for w in report.warnings:
         warn(w)
     _print_report(report)
@@ -58,7 +76,13 @@ def _print_report(r: IngestReport) -> None:
 
     if r.topic_note:
         say(f"topic: {r.topic_note}")
-    say(f"{r.n_files} file(s): {r.n_new} new, {r.n_unchanged} already in the campaign")
+    if len(r.topics) > 1:
+        say(f"topics: {', '.join(r.topics)} (one episode, on one clock)")
+    for note in r.clock_notes:
+        say(f"clock: {note}")
+    given = (f"{r.n_files} file(s)" if r.n_recordings == r.n_files else
+             f"{r.n_recordings} recording(s) cut into {r.n_files} episode(s)")
+    say(f"{given}: {r.n_new} new, {r.n_unchanged} already in the campaign")
     for eid, old, new in r.label_updates:
         say(f"label updated: {eid}: {old or 'unlabelled'} -> {new}")
     tiers = ", ".join(f"{t}: {n}" for t, n in r.per_tier.items())

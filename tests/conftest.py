@@ -11,7 +11,7 @@ REPO_ROOT = Path(__file__).resolve().parent.parent
 # Fixture modules of each area (factories, as LeRobot's tests/fixtures/).
 pytest_plugins: list[str] = [
     "tests.fixtures.propose", "tests.fixtures.model", "tests.fixtures.ingest",
-    "tests.fixtures.view", "tests.fixtures.sim",
+    "tests.fixtures.view", "tests.fixtures.sim", "tests.fixtures.rosbag2",
 ]
 
 
@@ -27,6 +27,6 @@ def sample_logs_dir() -> Path:
 
 
 @pytest.fixture(scope="session")
-def shared_data_dir() -> Path:
-    """Reference data from outside the project (``../shared/data``), e.g. a real rosbag2 file."""
-    return REPO_ROOT.parent / "shared" / "data"
+def data_dir() -> Path:
+    """Vendored reference data (``tests/data``, see its README), e.g. a real rosbag2 bag folder."""
+    return REPO_ROOT / "tests" / "data"

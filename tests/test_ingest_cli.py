@@ -69,10 +69,14 @@ def _corrupt_chunk(tmp_path, make_episode, shared, logs):
 
 
 def _no_topic(tmp_path, make_episode, shared, logs):
-    if not (shared / "rosbag2_talker.mcap").is_file():
-        pytest.skip(f"reference file {shared / 'rosbag2_talker.mcap'} not present")
-    bag = _bad_file(tmp_path, "talker.mcap", (shared / "rosbag2_talker.mcap").read_bytes())
+    bag = _bad_file(tmp_path, "talker.mcap", (shared / "talker" / "talker.mcap").read_bytes())
     return [bag], "no joint-state or pose topic; topics found: /parameter_events"
+
+
+def _no_topic_bag_folder(tmp_path, make_episode, shared, logs):
+    bag = tmp_path / "recordings" / "talker"
+    shutil.copytree(shared / "talker", bag)
+    return [bag.parent], f"{bag}: no joint-state or pose topic; topics found: /parameter_events"
 
 
 def _nan(tmp_path, make_episode, shared, logs):
@@ -87,7 +91,7 @@ def _too_short(tmp_path, make_episode, shared, logs):
 
 def _still(tmp_path, make_episode, shared, logs):
     ep = make_episode("still", tmp_path / "bad", positions=np.ones((200, 3)))
-    return [ep], "demo too short to fit: no motion"
+    return [ep], "barely moves: the largest range of any channel is 0"
 
 
 def _unknown_tier(tmp_path, make_episode, shared, logs):
@@ -103,7 +107,7 @@ def _label_not_there(tmp_path, make_episode, shared, logs):
 def _same_id(tmp_path, make_episode, shared, logs):
     a = make_episode("twin", tmp_path / "a", seed=1)
     b = make_episode("twin", tmp_path / "b", seed=2)
-    return [a, b], "two files with the same episode id 'twin'"
+    return [a, b], "two recordings with the same episode id 'twin'"
 
 
 def _joint_set(tmp_path, make_episode, shared, logs):
@@ -135,17 +139,18 @@ def _other_basis(tmp_path, make_episode, shared, logs):
     return [logs, "--n-basis", "5"], "campaign has n_basis 12, but 5 was asked for"
 
 
-CASES = [_not_mcap, _empty, _truncated_too_little, _corrupt_chunk, _no_topic, _nan, _too_short,
+CASES = [_not_mcap, _empty, _truncated_too_little, _corrupt_chunk, _no_topic,
+         _no_topic_bag_folder, _nan, _too_short,
          _still, _unknown_tier, _label_not_there, _same_id, _joint_set, _changed,
          _metadata_conflict, _bad_labels_file, _bad_option, _other_basis]
 
 
 @pytest.mark.parametrize("case", CASES, ids=[c.__name__.strip("_") for c in CASES])
 def test_bad_input_one_line_exit_2_campaign_untouched(case, campaign, make_episode, tmp_path,
-                                                      shared_data_dir):
+                                                      data_dir):
     camp, logs = campaign
     before = snapshot(camp)
-    args, expected = case(tmp_path, make_episode, shared_data_dir, logs)
+    args, expected = case(tmp_path, make_episode, data_dir, logs)
     result = run(*args, "--campaign", camp)
     assert result.exit_code == 2, result.output
     lines = result.stderr.strip().splitlines()
@@ -153,7 +158,7 @@ def test_bad_input_one_line_exit_2_campaign_untouched(case, campaign, make_episo
     assert expected in lines[0], lines[0]
     assert "Traceback" not in result.output
     named = [a for a in args if isinstance(a, Path) and a.suffix in (".mcap", ".csv", ".parquet")]
-    if named and expected not in ("two files with the same episode id 'twin'",):
+    if named and expected not in ("two recordings with the same episode id 'twin'",):
         assert any(str(p) in lines[0] for p in named), lines[0]
     assert snapshot(camp) == before
 

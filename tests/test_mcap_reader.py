@@ -82,10 +82,8 @@ def test_several_candidates_are_listed(tmp_path):
     assert [t.topic for t in list_topics(path)] == ["/left/joint_states", "/right/joint_states"]
 
 
-def test_real_rosbag2_without_joint_states(shared_data_dir):
-    path = shared_data_dir / "rosbag2_talker.mcap"
-    if not path.is_file():
-        pytest.skip(f"reference file {path} not present")
+def test_real_rosbag2_without_joint_states(data_dir):
+    path = data_dir / "talker" / "talker.mcap"
     with pytest.raises(McapInputError) as e:
         read_episode(path)
     msg = str(e.value)

@@ -7,7 +7,7 @@ from pathlib import Path
 
 from ordirl_batch.errors import InputDataError
 from ordirl_batch.ingest.align import DEFAULT_REL_THRESHOLD
-from ordirl_batch.ingest.episode import DEFAULT_MIN_SAMPLES
+from ordirl_batch.ingest.episode import DEFAULT_MIN_SAMPLES, DEFAULT_STILL_RANGE
 from ordirl_batch.ingest.pool import ENGINES
 from ordirl_batch.io.mcap_chunks import DEFAULT_MAX_CHUNK_BYTES
 from ordirl_batch.promp import DEFAULT_RIDGE
@@ -19,10 +19,11 @@ ALIGN_METHODS = ("phase", "dtw")
 class IngestConfig:
     """Options of one ingest run.
 
-    ``None`` for ``tiers``/``n_tiers``/``n_basis``/``n_phase``/``align``/``topic`` means "the
-    campaign's value" for an existing campaign, and the default (``n_tiers=3`` -> tiers
-    ``"0","1","2"``; 12 basis; 100 phase points; ``phase``; topic found by schema name) for a new
-    one. An explicit value that differs from an existing campaign's is an error.
+    ``None`` for ``tiers``/``n_tiers``/``n_basis``/``n_phase``/``align``/``topics``/``joints``
+    means "the campaign's value" for an existing campaign, and the default (``n_tiers=3`` ->
+    tiers ``"0","1","2"``; 12 basis; 100 phase points; ``phase``; one topic found by schema name;
+    unnamed joints called ``joint_0``...) for a new one. An explicit value that differs from an
+    existing campaign's is an error.
 
     Attributes:
         tiers: tier names, worst to best (exclusive with ``n_tiers``).
@@ -30,11 +31,16 @@ class IngestConfig:
         n_basis: ProMP basis functions per channel (Eq. 9).
         n_phase: phase grid points of the fit.
         align: ``"phase"`` (linear time normalisation) or ``"dtw"``.
-        topic: MCAP topic to read.
+        topics: MCAP topics to read (several: one per arm, joined on one clock into one
+            episode); ``topic`` is the one-topic spelling (``topic="/x"`` = ``topics=("/x",)``).
+        joints: names of the joints of topics with empty name arrays, all such topics in order.
         ridge: Tikhonov term of the ridge fit.
         rel_threshold: still = speed below this fraction of the peak speed (trimming).
         min_samples: fewest samples of motion; fewest messages a truncated file must keep.
         dtw_window: Sakoe-Chiba band of the DTW, as a fraction of ``n_phase``.
+        still_range: a recording whose every channel moves less than this (rad, m) barely
+            moves: refused unless ``allow_still``.
+        allow_still: keep recordings that barely move (whole, when nothing moves at all).
         workers: processes reading files (1 = in this process), engine ``local``.
         progress: show a rich progress bar on stderr.
         engine: ``local`` (a process pool) or ``ray`` (Ray tasks; see ``ingest.pool``).
@@ -48,10 +54,14 @@ class IngestConfig:
     n_phase: int | None = None
     align: str | None = None
     topic: str | None = None
+    topics: tuple[str, ...] | None = None
+    joints: tuple[str, ...] | None = None
     ridge: float = DEFAULT_RIDGE
     rel_threshold: float = DEFAULT_REL_THRESHOLD
     min_samples: int = DEFAULT_MIN_SAMPLES
     dtw_window: float = 0.1
+    still_range: float = DEFAULT_STILL_RANGE
+    allow_still: bool = False
     workers: int = 2
     progress: bool = True
     engine: str = "local"
@@ -59,6 +69,27 @@ class IngestConfig:
     max_chunk_mb: float = DEFAULT_MAX_CHUNK_BYTES / 2**20
 
     def __post_init__(self) -> None:
+        if self.topics is not None and not tuple(self.topics):
+            object.__setattr__(self, "topics", None)
+        if self.topic is not None:
+            if self.topics is not None and tuple(self.topics)[0] != self.topic:
+                raise InputDataError("give either topic or topics, not both")
+            if self.topics is None:
+                object.__setattr__(self, "topics", (self.topic,))
+        if self.topics is not None:
+            topics = tuple(str(t).strip() for t in self.topics)
+            if len(set(topics)) != len(topics) or not all(topics):
+                raise InputDataError(f"--topic needs distinct non-empty topics, got {list(topics)}")
+            object.__setattr__(self, "topics", topics)
+            object.__setattr__(self, "topic", topics[0])
+        if self.joints is not None:
+            joints = tuple(str(j).strip() for j in self.joints)
+            object.__setattr__(self, "joints", joints)
+            if not joints or len(set(joints)) != len(joints) or not all(joints):
+                raise InputDataError(f"--joints needs distinct non-empty names, got "
+                                     f"{','.join(joints)!r}")
+        if self.still_range < 0:
+            raise InputDataError(f"still_range must be >= 0, got {self.still_range}")
         if self.tiers is not None:
             tiers = tuple(str(t).strip() for t in self.tiers)
             object.__setattr__(self, "tiers", tiers)
@@ -110,6 +141,11 @@ class IngestReport:
         label_updates: ``(episode_id, old tier, new tier)`` of existing rows whose tier changed.
         per_tier: tier name -> number of episodes in the campaign.
         worst_rmse: ``(episode_id, recon_rmse)`` of the worst fit in the campaign.
+        n_files: episodes given (recordings, or segments of them); n_recordings: recordings.
+        topics: the campaign's topics (``topic`` is the first).
+        warnings: lines the user must read (partial files, unnamed joints, still recordings,
+            fits that miss the motion, sampling rates far apart).
+        clock_notes: what the clock rule did (``io.clock``): zero stamps, skew, topics aligned.
         written: False when nothing changed (the campaign files were not rewritten).
     """
 
@@ -127,3 +163,6 @@ class IngestReport:
     label_updates: tuple[tuple[str, str | None, str | None], ...] = ()
     warnings: tuple[str, ...] = field(default_factory=tuple)
     written: bool = True
+    topics: tuple[str, ...] = ()
+    clock_notes: tuple[str, ...] = ()
+    n_recordings: int = 0

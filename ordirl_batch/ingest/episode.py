@@ -1,7 +1,9 @@
-"""The per-file work of ingest, a pure function of the file (so a process pool can map it).
+"""The per-episode work of ingest, a pure function of its task (so a process pool can map it).
 
-read (``io.mcap_reader``) -> check -> trim still ends -> resample onto the phase grid.
-The ProMP fit is not done here: all episodes are fitted together in one batched solve.
+read (``io.mcap_reader``: a file or a rosbag2 folder, one topic or several on one clock) -> cut
+the segment (``--episodes``) -> refuse a recording that barely moves (unless ``--allow-still``)
+-> trim still ends -> resample onto the phase grid. The ProMP fit is not done here: all episodes
+are fitted together in one batched solve.
 """
 
 from __future__ import annotations
@@ -12,33 +14,44 @@ from pathlib import Path
 
 import numpy as np
 
+from ordirl_batch.campaign import TopicLayout
 from ordirl_batch.errors import InputDataError, McapInputError
 from ordirl_batch.ingest.align import DEFAULT_REL_THRESHOLD, moving_span, resample_phase
+from ordirl_batch.ingest.discover import Source, discover_sources
 from ordirl_batch.io.mcap_chunks import DEFAULT_MAX_CHUNK_BYTES
-from ordirl_batch.io.mcap_reader import read_episode
+from ordirl_batch.io.mcap_reader import read_recording
 
 DEFAULT_MIN_SAMPLES = 20  # fewest samples of motion we fit (and fewest a truncated file must keep)
+DEFAULT_STILL_RANGE = 0.02  # a recording whose every channel moves less than this barely moves
 
 
 @dataclass(frozen=True)
 class EpisodeSpec:
-    """What the per-file work needs to know (picklable, shared by all files).
+    """What the per-episode work needs to know (picklable, shared by all episodes).
 
     Attributes:
-        topic: topic to read, or None to discover it by schema name.
+        topics: topics to read (several: one per arm, on one clock), or None to discover one by
+            schema name.
+        joints: names of the joints of topics with empty name arrays (``--joints``).
         n_phase: points of the phase grid.
         n_basis: basis functions per channel (a demo needs at least this many samples of motion).
         rel_threshold: still = speed below this fraction of the peak speed.
         min_samples: fewest samples of motion, and fewest messages a truncated file must keep.
         max_chunk_bytes: largest MCAP chunk accepted, uncompressed (``io.mcap_chunks``).
+        still_range: a recording whose largest channel range (:func:`motion_range`, in the
+            channels' units: rad, m) is below this barely moves, and is refused ...
+        allow_still: ... unless this is set (then it is kept whole, untrimmed, if nothing moves).
     """
 
-    topic: str | None = None
+    topics: tuple[str, ...] | None = None
+    joints: tuple[str, ...] | None = None
     n_phase: int = 100
     n_basis: int = 12
     rel_threshold: float = DEFAULT_REL_THRESHOLD
     min_samples: int = DEFAULT_MIN_SAMPLES
     max_chunk_bytes: int = DEFAULT_MAX_CHUNK_BYTES
+    still_range: float = DEFAULT_STILL_RANGE
+    allow_still: bool = False
 
     def __post_init__(self) -> None:
         if self.n_phase < 2:
@@ -47,18 +60,60 @@ class EpisodeSpec:
             raise InputDataError(f"n_basis must be >= 1, got {self.n_basis}")
         if not 0.0 <= self.rel_threshold < 1.0:
             raise InputDataError(f"rel_threshold must be in [0, 1), got {self.rel_threshold}")
+        if self.still_range < 0:
+            raise InputDataError(f"still_range must be >= 0, got {self.still_range}")
+
+
+@dataclass(frozen=True)
+class EpisodeTask:
+    """One episode to make: a whole recording, or the window ``[start_s, end_s]`` of one.
+
+    Attributes:
+        episode_id: the recording's id, or the segment's ``episode_id``.
+        source: the recording.
+        window: ``(start_s, end_s)``, seconds from the recording's first message; None: whole.
+        origin: where the window was given (``"segments.csv:line 3"``).
+    """
+
+    episode_id: str
+    source: Source
+    window: tuple[float, float] | None = None
+    origin: str = ""
+
+    @property
+    def label(self) -> str:
+        """The ``source`` column: the path, with ``#t=start,end`` for a segment (W3C media
+        fragment syntax)."""
+        where = str(self.source.path.resolve())
+        if self.window is None:
+            return where
+        return f"{where}#t={self.window[0]:g},{self.window[1]:g}"
+
+    def sha256(self) -> str:
+        """Hex SHA-256 of the recording's files in order (and the window, for a segment)."""
+        h = hashlib.sha256()
+        for f in self.source.bag.files:
+            if len(self.source.bag.files) > 1:
+                h.update(f.name.encode() + b"\0")
+            _hash_file(h, f)
+        if self.window is not None:
+            h.update(f"#t={self.window[0]!r},{self.window[1]!r}".encode())
+        return h.hexdigest()
 
 
 @dataclass(frozen=True)
 class EpisodeData:
-    """One file, read and aligned in time (columns in the file's channel order).
+    """One episode, read and aligned in time (columns in the recording's channel order).
 
     Attributes:
         aligned: the moving part on the phase grid, shape ``(n_phase, d)``.
         duration_s: duration of the moving part, seconds.
-        n_samples: messages read (before trimming).
-        rate_hz: median message rate of the topic, Hz (``1 / median(dt)``).
+        n_samples: samples read (before trimming; in the window for a segment).
+        rate_hz: median sample rate on the common clock, Hz (``1 / median(dt)``).
         pos_min, pos_max: per-channel range of the recorded positions, shape ``(d,)``.
+        layout: the topics read and their columns.
+        warnings: what the user must hear about this episode (unnamed joints, still, ...).
+        clock_notes: what the clock rule did (zero stamps, skew, topics aligned).
     """
 
     episode_id: str
@@ -76,15 +131,29 @@ class EpisodeData:
     pos_max: np.ndarray
     metadata: dict[str, dict[str, str]] = field(default_factory=dict)
     topic_note: str | None = None
+    layout: tuple[TopicLayout, ...] = ()
+    warnings: tuple[str, ...] = ()
+    clock_notes: tuple[str, ...] = ()
+
+
+def _hash_file(h, path: Path) -> None:
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
 
 
 def sha256_file(path: str | Path) -> str:
     """Hex SHA-256 of a file's bytes."""
     h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
+    _hash_file(h, Path(path))
     return h.hexdigest()
+
+
+def motion_range(Y: np.ndarray) -> np.ndarray:
+    """Per-channel range of positions ``(T, d)`` from the 1st to the 99th percentile, ``(d,)``:
+    what a channel moves, not what a spike or sensor noise adds."""
+    lo, hi = np.percentile(Y, [1.0, 99.0], axis=0)
+    return hi - lo
 
 
 def _rate_hz(t: np.ndarray) -> float:
@@ -94,42 +163,79 @@ def _rate_hz(t: np.ndarray) -> float:
     return float(1.0 / np.median(dt)) if dt.size else 0.0
 
 
-def process_file(path: str | Path, spec: EpisodeSpec) -> EpisodeData:
-    """Read, check, trim and phase-resample one MCAP file. Raises an OrdirlError naming the file."""
-    path = Path(path)
-    raw = read_episode(path, spec.topic, max_chunk_bytes=spec.max_chunk_bytes)
+def _window(task: EpisodeTask, t: np.ndarray, Y: np.ndarray,
+            offset_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """The samples of ``[start_s, end_s]`` (seconds from the recording's first message)."""
+    if task.window is None:
+        return t, Y
+    start, end = task.window
+    s = t + offset_s
+    if end > s[-1] + 1e-9 or start < 0:
+        raise InputDataError(f"{task.origin}: episode {task.episode_id!r} [{start:g}, {end:g}] s "
+                             f"lies outside the recording ({task.source.path}: 0 to "
+                             f"{s[-1]:.3f} s)")
+    inside = (s >= start) & (s <= end)
+    if inside.sum() < 2:
+        raise InputDataError(f"{task.origin}: episode {task.episode_id!r} [{start:g}, {end:g}] s "
+                             f"holds {int(inside.sum())} samples of {task.source.path}")
+    return t[inside], Y[inside]
+
+
+def process_task(task: EpisodeTask, spec: EpisodeSpec) -> EpisodeData:
+    """Read, cut, check, trim and phase-resample one episode. Raises an OrdirlError naming the
+    file (or the segments table's line)."""
+    raw = read_recording(task.source.bag, spec.topics, spec.joints,
+                         max_chunk_bytes=spec.max_chunk_bytes)
+    path = raw.path
     if raw.partial and raw.n_samples < spec.min_samples:
         raise McapInputError(f"truncated MCAP file: too little survives ({raw.n_samples} "
                              f"messages recovered, need >= {spec.min_samples})", path)
+    t, Y = _window(task, raw.t, raw.positions, (raw.t0_ns - raw.start_ns) * 1e-9)
+    what = f"{task.origin}: episode {task.episode_id!r}" if task.window else None
     need = max(spec.min_samples, spec.n_basis)
-    if raw.n_samples < need:
-        raise InputDataError(f"demo too short to fit: {raw.n_samples} samples on {raw.topic!r} "
-                             f"(need >= {need})", path)
-    span = moving_span(raw.t, raw.positions, rel_threshold=spec.rel_threshold)
-    if span is None:
+    if t.shape[0] < need:
+        raise InputDataError(f"demo too short to fit: {t.shape[0]} samples on {raw.topic!r} "
+                             f"(need >= {need})" + (f" in {what}" if what else ""), path)
+    ranges = motion_range(Y)
+    warnings = list(raw.warnings)
+    j = int(np.argmax(ranges))
+    if ranges[j] < spec.still_range:
+        still = (f"barely moves: the largest range of any channel is {ranges[j]:.3g} "
+                 f"({raw.channels[j]!r}, 1st to 99th percentile), below {spec.still_range:g}")
+        if not spec.allow_still:
+            raise InputDataError(f"{still}; not a demonstration (--allow-still keeps it)"
+                                 + (f" ({what})" if what else ""), path)
+        warnings.append(f"{still}; kept (--allow-still)")
+    span = moving_span(t, Y, rel_threshold=spec.rel_threshold)
+    if span is None and not spec.allow_still:
         raise InputDataError(f"demo too short to fit: no motion on {raw.topic!r} "
-                             f"({raw.n_samples} samples, all still)", path)
-    i0, i1 = span
+                             f"({t.shape[0]} samples, all still)", path)
+    i0, i1 = span if span is not None else (0, t.shape[0])
     if i1 - i0 < need:
         raise InputDataError(f"demo too short to fit: {i1 - i0} samples of motion after trimming "
                              f"the still ends (need >= {need})", path)
-    t, Y = raw.t[i0:i1], raw.positions[i0:i1]
+    n_samples = t.shape[0]
+    t_all, Y_all = t, Y
+    t, Y = t[i0:i1], Y[i0:i1]
     return EpisodeData(
-        episode_id=path.stem,
-        source=str(path.resolve()),
-        sha256=sha256_file(path),
+        episode_id=task.episode_id,
+        source=task.label,
+        sha256=task.sha256(),
         topic=raw.topic,
         schema_name=raw.schema_name,
         channels=raw.channels,
         aligned=resample_phase(t, Y, spec.n_phase),
         duration_s=float(t[-1] - t[0]),
-        n_samples=raw.n_samples,
-        rate_hz=_rate_hz(raw.t),
+        n_samples=n_samples,
+        rate_hz=_rate_hz(t_all),
         partial=raw.partial,
-        pos_min=raw.positions.min(axis=0),
-        pos_max=raw.positions.max(axis=0),
+        pos_min=Y_all.min(axis=0),
+        pos_max=Y_all.max(axis=0),
         metadata=raw.metadata,
         topic_note=raw.topic_note,
+        layout=raw.layout,
+        warnings=tuple(warnings),
+        clock_notes=raw.clock_notes,
     )
 
 
@@ -145,3 +251,9 @@ def reorder_channels(ep: EpisodeData, channels: tuple[str, ...]) -> EpisodeData:
     idx = [ep.channels.index(c) for c in channels]
     return EpisodeData(**{**ep.__dict__, "channels": channels, "aligned": ep.aligned[:, idx],
                           "pos_min": ep.pos_min[idx], "pos_max": ep.pos_max[idx]})
+
+
+def process_file(path: str | Path, spec: EpisodeSpec) -> EpisodeData:
+    """:func:`process_task` for one loose ``.mcap`` file or rosbag2 folder, as a whole episode."""
+    (source,) = discover_sources([path])
+    return process_task(EpisodeTask(source.episode_id, source), spec)

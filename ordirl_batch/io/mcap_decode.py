@@ -96,6 +96,10 @@ def _decode_joint_state(path: Path, block: MessageBlock) -> TopicArrays:
                                  f"{pos.shape[1]} positions", path)
         if names == ref and pos.shape[1] == d:
             pieces.append(pos)
+        elif not ref and not names:
+            raise McapInputError(f"message {run.start} on {block.topic!r}: {pos.shape[1]} "
+                                 f"positions, message 0 has {d} (unnamed joints are read by "
+                                 "position only when every message has the same length)", path)
         elif not ref or not names:
             raise McapInputError(f"message {run.start}: joint names {list(names)} differ from "
                                  f"the first message's {list(ref)} (an empty name array is read "

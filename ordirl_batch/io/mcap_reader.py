@@ -1,15 +1,17 @@
-"""Read one demonstration out of an MCAP file.
+"""Read one recording: a loose MCAP file or a rosbag2 folder (split files in order), one topic or
+several (one per arm), on one clock.
 
-Topic discovery by schema name, ROS 2 ``sensor_msgs/msg/JointState`` (CDR, numpy fast path with
-mcap-ros2-support as the fallback), Foxglove JSON ``foxglove.JointStates`` and
-``foxglove.PoseInFrame`` (quaternion signs made continuous), metadata records, chunk CRCs validated.
-The file is read in one bounded linear pass (``io.mcap_chunks.scan_file``: chunk sizes capped,
-decompression bounded), so a truncated file keeps the records that survive; a file cut inside its
-summary section keeps all its data and is not partial.
+Per file: one bounded linear pass (``io.mcap_chunks.scan_file``: chunk sizes capped,
+decompression bounded, CRCs checked), so a truncated file keeps the records that survive and a
+file cut inside its summary section keeps all its data and is not partial; each chosen topic's
+messages are decoded into arrays (``io.mcap_decode.decode_topic``: ROS 2 JointState CDR, Foxglove
+JSON joints and poses). Per recording: the files' arrays joined per topic, the clock rule of
+``io.clock``, column names from ``io.channels``, the topics aligned on one clock.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import io
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -19,52 +21,51 @@ from typing import Any
 import numpy as np
 from mcap.reader import SeekingReader
 
-from ordirl_batch.constants import (
-    FOXGLOVE_JOINT_STATES_SCHEMA,
-    FOXGLOVE_POSE_SCHEMA,
-    JOINT_STATE_SCHEMA,
-)
+from ordirl_batch.campaign import TopicLayout
+from ordirl_batch.constants import FOXGLOVE_POSE_SCHEMA
 from ordirl_batch.errors import McapInputError
+from ordirl_batch.io.channels import topic_layout
+from ordirl_batch.io.clock import align_topics, topic_times
 from ordirl_batch.io.mcap_chunks import (
     DEFAULT_MAX_CHUNK_BYTES,
     MCAP_MAGIC,
     McapScan,
-    MessageBlock,
     _why,
     scan_file,
 )
-from ordirl_batch.io.mcap_decode import continuous_quaternions, decode_topic
-
-JOINT_SCHEMAS = (JOINT_STATE_SCHEMA, FOXGLOVE_JOINT_STATES_SCHEMA)  # the preferred kind
-SUPPORTED_SCHEMAS = (*JOINT_SCHEMAS, FOXGLOVE_POSE_SCHEMA)
-
-
-@dataclass(frozen=True)
-class TopicInfo:
-    """One channel of a file: topic, schema, message encoding, message count (None: unknown)."""
-
-    topic: str
-    schema_name: str
-    message_encoding: str
-    n_messages: int | None = None
-
-    def describe(self) -> str:
-        return f"{self.topic} ({self.schema_name or 'no schema'})"
+from ordirl_batch.io.mcap_decode import TopicArrays, continuous_quaternions, decode_topic
+from ordirl_batch.io.rosbag2 import BagInfo, is_bag_folder, read_bag_info
+from ordirl_batch.io.topics import (  # noqa: F401 - re-exported: the reader's public names
+    JOINT_SCHEMAS,
+    SUPPORTED_SCHEMAS,
+    TopicInfo,
+    choose_topic,
+    choose_topics,
+)
 
 
 @dataclass(frozen=True)
 class RawEpisode:
-    """The recorded signal of one file, before trimming and alignment.
+    """The recorded signal of one recording, before trimming and alignment.
 
     Attributes:
-        path: the file read.
-        topic, schema_name: the channel read.
-        channels: channel names in column order (joint names, or ``POSE_CHANNELS``).
+        path: what was read: an ``.mcap`` file or a rosbag2 folder.
+        topic, schema_name: the (first) channel read.
+        channels: column names (joint names, prefixed by topic where topics share one, or
+            ``POSE_CHANNELS``).
         t: sample times in seconds from the first sample, shape ``(T,)``, strictly increasing.
         positions: shape ``(T, d)``, float64, finite.
-        metadata: MCAP metadata records, name -> string map.
-        partial: True when the file was truncated and only the surviving messages were read.
+        metadata: MCAP metadata records, name -> string map (all files).
+        partial: True when a file was truncated and only the surviving messages were read.
         topic_note: how the topic was chosen (None when given by the caller).
+        layout: the topics read and their columns, in column order.
+        t0_ns: log-clock time of ``t[0]``, ns.
+        start_ns: the recording's start on the log clock, ns: ``starting_time`` of
+            ``metadata.yaml`` (the first message on any topic, what ``ros2 bag info`` counts
+            from), else the first message of the topics read.
+        files: the files read, in order.
+        warnings: what a user must hear (unnamed joints, fewer messages than metadata.yaml).
+        clock_notes: what the clock rule did (zero stamps, skew, alignment of topics).
     """
 
     path: Path
@@ -76,44 +77,16 @@ class RawEpisode:
     metadata: dict[str, dict[str, str]] = field(default_factory=dict)
     partial: bool = False
     topic_note: str | None = None
+    layout: tuple[TopicLayout, ...] = ()
+    t0_ns: int = 0
+    start_ns: int = 0
+    files: tuple[Path, ...] = ()
+    warnings: tuple[str, ...] = ()
+    clock_notes: tuple[str, ...] = ()
 
     @property
     def n_samples(self) -> int:
         return int(self.t.shape[0])
-
-
-def choose_topic(
-    topics: Sequence[TopicInfo], topic: str | None, path: Path
-) -> tuple[TopicInfo, str | None]:
-    """Pick the channel to read: ``topic`` if given, else by schema name (JointState preferred).
-
-    Returns the channel and a note saying what was chosen (None when ``topic`` was given).
-    """
-    found = ", ".join(t.describe() for t in topics) or "none"
-    if topic is not None:
-        match = [t for t in topics if t.topic == topic]
-        if not match:
-            if not any(t.schema_name in SUPPORTED_SCHEMAS for t in topics):
-                raise McapInputError(f"no joint-state or pose topic; topics found: {found} "
-                                     f"(looking for {topic!r})", path)
-            raise McapInputError(f"topic {topic!r} not in file; topics found: {found}", path)
-        if match[0].schema_name not in SUPPORTED_SCHEMAS:
-            raise McapInputError(f"topic {topic!r} has schema {match[0].schema_name!r}; supported: "
-                                 f"{', '.join(SUPPORTED_SCHEMAS)}", path)
-        return match[0], None
-    joints = [t for t in topics if t.schema_name in JOINT_SCHEMAS]
-    poses = [t for t in topics if t.schema_name == FOXGLOVE_POSE_SCHEMA]
-    preferred = joints or poses
-    if not preferred:
-        raise McapInputError(f"no joint-state or pose topic; topics found: {found}", path)
-    if len(preferred) > 1:
-        listed = ", ".join(t.describe() for t in preferred)
-        raise McapInputError(f"several candidate topics: {listed}; choose one with --topic", path)
-    chosen = preferred[0]
-    note = f"read {chosen.describe()}"
-    if joints and poses:
-        note += f", not the pose topic {', '.join(p.topic for p in poses)}"
-    return chosen, note
 
 
 def list_topics(path: str | Path) -> list[TopicInfo]:
@@ -130,51 +103,143 @@ def list_topics(path: str | Path) -> list[TopicInfo]:
     return _topics_from_summary(summary)
 
 
-def read_episode(path: str | Path, topic: str | None = None, *,
+def read_episode(path: str | Path, topic: str | Sequence[str] | None = None,
+                 joints: Sequence[str] | None = None, *,
                  max_chunk_bytes: int = DEFAULT_MAX_CHUNK_BYTES) -> RawEpisode:
-    """Read the joint-state (or pose) signal and the metadata records of one MCAP file.
+    """Read one recording: an ``.mcap`` file, or a rosbag2 folder (its split files in order).
 
-    Raises :class:`McapInputError` for an empty file, a file that is not MCAP, a chunk over
-    ``max_chunk_bytes`` uncompressed, a corrupt chunk (CRC mismatch), no usable topic, malformed
-    messages or non-finite positions. A truncated file is read as far as it goes and returned
-    with ``partial=True``.
+    Args:
+        topic: the topic to read, several (one per arm, joined on one clock), or None to find
+            one by schema name.
+        joints: names of the joints of topics with empty name arrays (``--joints``).
+        max_chunk_bytes: largest uncompressed chunk accepted.
+
+    Raises :class:`McapInputError` naming the file for an empty file, a file that is not MCAP,
+    a chunk over the limit, a corrupt chunk (CRC mismatch), no usable topic, malformed messages
+    or non-finite positions. A truncated file is read as far as it goes and returned with
+    ``partial=True``.
     """
     path = Path(path)
-
-    def keep(channel, schema) -> bool:  # the messages worth holding: those we can decode
-        return channel.topic == topic or (schema is not None and schema.name in SUPPORTED_SCHEMAS)
-
-    scan = scan_file(path, keep, max_chunk_bytes=max_chunk_bytes)
-    return _episode_from_scan(path, scan, topic)
-
-
-def _topics_from_scan(scan: McapScan) -> list[TopicInfo]:
-    out = []
-    for ch in scan.channels.values():
-        schema = scan.schema_of(ch)
-        out.append(TopicInfo(ch.topic, schema.name if schema else "", ch.message_encoding,
-                             scan.counts.get(ch.id, 0)))
-    return sorted(out, key=lambda t: t.topic)
+    topics = None if topic is None else ((topic,) if isinstance(topic, str) else tuple(topic))
+    if path.is_dir():
+        if not is_bag_folder(path):
+            raise McapInputError("folder is not a rosbag2 bag (no metadata.yaml, and its .mcap "
+                                 "files are not <folder>_<k>.mcap)", path)
+        return read_recording(read_bag_info(path), topics, joints,
+                              max_chunk_bytes=max_chunk_bytes)
+    return read_recording(BagInfo(path, (path,)), topics, joints, max_chunk_bytes=max_chunk_bytes)
 
 
-def _episode_from_scan(path: Path, scan: McapScan, topic: str | None) -> RawEpisode:
-    """Choose the topic and decode it; ``partial`` unless the data section was whole."""
-    partial = not scan.complete
-    n = sum(scan.counts.values())
+def split_source(source: str | Path) -> tuple[Path, tuple[float, float] | None]:
+    """A dataset ``source`` -> ``(path, window)``: ``"/a/session#t=3,6.5"`` is seconds 3 to 6.5
+    of the recording ``/a/session`` (W3C media-fragment syntax); a plain path has no window."""
+    text = str(source)
+    head, sep, frag = text.rpartition("#t=")
+    if not sep:
+        return Path(text), None
     try:
-        chosen, note = choose_topic(_topics_from_scan(scan), topic, path)
+        a, b = (float(v) for v in frag.split(","))
+    except ValueError:
+        return Path(text), None
+    return Path(head), (a, b)
+
+
+def read_as_campaign(source: str | Path, layout: Sequence[TopicLayout], *,
+                     max_chunk_bytes: int = DEFAULT_MAX_CHUNK_BYTES) -> RawEpisode:
+    """An episode read as its campaign reads it: the campaign's topics (``manifest.layout``),
+    the names it gave unnamed joints, and the segment's window when ``source`` carries one.
+    Columns are the recording's: select ``manifest.channels`` with ``raw.channels.index``."""
+    path, window = split_source(source)
+    unnamed = tuple(c for e in layout if not e.names for c in e.channels) or None
+    raw = read_episode(path, [e.topic for e in layout], unnamed,
+                       max_chunk_bytes=max_chunk_bytes)
+    if window is None:
+        return raw
+    s = raw.t + (raw.t0_ns - raw.start_ns) * 1e-9
+    inside = (s >= window[0]) & (s <= window[1])
+    if inside.sum() < 2:
+        raise McapInputError(f"segment {window[0]:g}..{window[1]:g} s holds "
+                             f"{int(inside.sum())} samples", path)
+    t = raw.t[inside]
+    return dataclasses.replace(raw, t=t - t[0], positions=raw.positions[inside],
+                               t0_ns=raw.t0_ns + int(round(t[0] * 1e9)))
+
+
+def read_recording(bag: BagInfo, topics: Sequence[str] | None = None,
+                   joints: Sequence[str] | None = None, *,
+                   max_chunk_bytes: int = DEFAULT_MAX_CHUNK_BYTES) -> RawEpisode:
+    """Read the files of one recording (``bag.files``, in order) as one; see :func:`read_episode`.
+
+    Topics are chosen once, from ``metadata.yaml``'s list when there is one, else from the
+    files'; each topic's messages are joined over the files, put on the log clock
+    (``io.clock.topic_times``), and the topics aligned on one time axis.
+    """
+    wanted = set(topics or ())
+
+    def keep(channel, schema) -> bool:  # the messages worth holding: those we may decode
+        return channel.topic in wanted or (schema is not None and schema.name in SUPPORTED_SCHEMAS)
+
+    scans = [scan_file(f, keep, max_chunk_bytes=max_chunk_bytes) for f in bag.files]
+    where = bag.folder
+    partial = any(not s.complete for s in scans)
+    n_all = sum(sum(s.counts.values()) for s in scans)
+    available = list(bag.topics) if bag.topics is not None else _topics_from_scans(scans)
+    try:
+        chosen, note = choose_topics(available, topics, where)
     except McapInputError as e:
         if not partial:
             raise
-        raise McapInputError(f"truncated MCAP file: too little survives ({n} messages "
-                             f"recovered, {str(e).removeprefix(f'{path}: ')})", path) from None
-    block = scan.block(chosen.topic)
-    if partial and block is None:
-        raise McapInputError(f"truncated MCAP file: too little survives (0 messages on "
-                             f"{chosen.topic!r}, {n} in all)", path)
-    return _decode(path, chosen, block, scan.metadata, partial=partial, note=note)
+        raise McapInputError(f"truncated MCAP file: too little survives ({n_all} messages "
+                             f"recovered, {str(e).removeprefix(f'{where}: ')})", where) from None
+    warnings = [] if bag.note is None else [bag.note]
+    joined: list[tuple[TopicInfo, TopicArrays]] = []
+    for info in chosen:
+        parts = [(s.path, _decoded(s, info.topic)) for s in scans]
+        parts = [(p, a) for p, a in parts if a is not None]
+        if not parts:
+            if partial:
+                raise McapInputError(f"truncated MCAP file: too little survives (0 messages on "
+                                     f"{info.topic!r}, {n_all} in all)", where)
+            raise McapInputError(f"topic {info.topic!r} holds no messages", where)
+        arrays = _join(info.topic, parts)
+        joined.append((info, arrays))
+        n_read = arrays.positions.shape[0]
+        if bag.topics is not None and info.n_messages is not None and n_read < info.n_messages:
+            warnings.append(f"metadata.yaml counts {info.n_messages} messages on {info.topic}, "
+                            f"{n_read} were read")
+    layout, naming = topic_layout([(info.topic, info.schema_name, a.names, a.positions.shape[1])
+                                   for info, a in joined], joints, where)
+    times, positions, clock_notes = [], [], []
+    for info, a in joined:
+        t_ns, clock = topic_times(info.topic, a.stamp_ns, a.log_ns)
+        order = np.argsort(t_ns, kind="stable")
+        t_ns, Y = t_ns[order], a.positions[order]
+        keep_t = np.concatenate([[True], np.diff(t_ns) > 0])  # drop repeated time stamps
+        t_ns, Y = t_ns[keep_t], Y[keep_t]
+        if info.schema_name == FOXGLOVE_POSE_SCHEMA:
+            Y = continuous_quaternions(Y)
+        times.append(t_ns)
+        positions.append(Y)
+        if clock is not None:
+            clock_notes.append(clock)
+    t_ns, Y, aligned = align_topics([info.topic for info, _ in joined], times, positions, where)
+    if aligned is not None:
+        clock_notes.append(aligned)
+    metadata: dict[str, dict[str, str]] = {}
+    for s in scans:
+        metadata.update(s.metadata)
+    start_ns = bag.start_ns if bag.start_ns is not None else min(
+        int(a.log_ns.min()) for _, a in joined)
+    return RawEpisode(
+        path=where, topic=layout[0].topic, schema_name=layout[0].schema_name,
+        channels=tuple(c for e in layout for c in e.channels),
+        t=(t_ns - t_ns[0]).astype(np.float64) * 1e-9, positions=Y, metadata=metadata,
+        partial=partial, topic_note=note, layout=layout, t0_ns=int(t_ns[0]),
+        start_ns=min(start_ns, int(t_ns[0])), files=tuple(bag.files),
+        warnings=(*warnings, *naming), clock_notes=tuple(clock_notes))
 
 
+# --- helpers --------------------------------------------------------------------------------
 def _read_bytes(path: Path) -> bytes:
     try:
         data = path.read_bytes()
@@ -189,39 +254,53 @@ def _read_bytes(path: Path) -> bytes:
 
 def _topics_from_summary(summary: Any) -> list[TopicInfo]:
     counts = summary.statistics.channel_message_counts if summary.statistics else {}
-    out = []
+    by_topic: dict[str, TopicInfo] = {}
     for ch in summary.channels.values():
         schema = summary.schemas.get(ch.schema_id)
-        out.append(TopicInfo(ch.topic, schema.name if schema else "", ch.message_encoding,
-                             counts.get(ch.id)))
-    return sorted(out, key=lambda t: t.topic)
+        by_topic.setdefault(ch.topic, TopicInfo(ch.topic, schema.name if schema else "",
+                                                ch.message_encoding, counts.get(ch.id)))
+    return sorted(by_topic.values(), key=lambda t: t.topic)
 
 
-# --- decoding -------------------------------------------------------------------------------
-def _stamp_or_log_time(stamps: np.ndarray, log_times: np.ndarray) -> np.ndarray:
-    return stamps if np.any(stamps != stamps[0]) else log_times
+def _topics_from_scans(scans: Sequence[McapScan]) -> list[TopicInfo]:
+    """The channels of the files, by topic (message counts summed over the files)."""
+    by_topic: dict[str, TopicInfo] = {}
+    for scan in scans:
+        for ch in scan.channels.values():
+            schema = scan.schema_of(ch)
+            n = scan.counts.get(ch.id, 0)
+            old = by_topic.get(ch.topic)
+            by_topic[ch.topic] = TopicInfo(
+                ch.topic, old.schema_name if old else (schema.name if schema else ""),
+                ch.message_encoding, n + (old.n_messages or 0 if old else 0))
+    return sorted(by_topic.values(), key=lambda t: t.topic)
 
 
-def _decode(path: Path, chosen: TopicInfo, block: MessageBlock | None, metadata: dict, *,
-            partial: bool, note: str | None) -> RawEpisode:
+def _decoded(scan: McapScan, topic: str) -> TopicArrays | None:
+    """One topic's messages in one file as arrays (None when it has none there); finite."""
+    block = scan.block(topic)
     if block is None or not len(block):
-        raise McapInputError(f"topic {chosen.topic!r} holds no messages", path)
-    arrays = decode_topic(path, block)
-    channels, Y = arrays.names, arrays.positions
-    if not channels:
-        raise McapInputError("message 0: joint names [] empty or repeated", path)
-    t_ns = _stamp_or_log_time(arrays.stamp_ns, arrays.log_ns)
-    bad = ~np.isfinite(Y)
+        return None
+    a = decode_topic(scan.path, block)
+    bad = ~np.isfinite(a.positions)
     if bad.any():
         k, j = np.argwhere(bad)[0]
-        raise McapInputError(f"non-finite position {Y[k, j]} in channel {channels[j]!r} at "
-                             f"message {k} ({int(bad.sum())} values in all)", path)
-    order = np.argsort(t_ns, kind="stable")
-    t_ns, Y = t_ns[order], Y[order]
-    keep = np.concatenate([[True], np.diff(t_ns) > 0])  # drop repeated time stamps
-    t_ns, Y = t_ns[keep], Y[keep]
-    if chosen.schema_name == FOXGLOVE_POSE_SCHEMA:
-        Y = continuous_quaternions(Y)
-    t = (t_ns - t_ns[0]).astype(np.float64) * 1e-9
-    return RawEpisode(path, chosen.topic, chosen.schema_name, channels, t, Y, metadata, partial,
-                      note)
+        name = a.names[j] if a.names else f"joint_{j}"
+        raise McapInputError(f"non-finite position {a.positions[k, j]} in channel {name!r} at "
+                             f"message {k} ({int(bad.sum())} values in all)", scan.path)
+    return a
+
+
+def _join(topic: str, parts: list[tuple[Path, TopicArrays]]) -> TopicArrays:
+    """One topic's arrays over the split files of a recording (same joints in every file)."""
+    first = parts[0][1]
+    for path, a in parts[1:]:
+        if a.names != first.names or a.positions.shape[1] != first.positions.shape[1]:
+            raise McapInputError(f"topic {topic!r} has joints {list(a.names)} "
+                                 f"({a.positions.shape[1]}), but the bag's first file has "
+                                 f"{list(first.names)} ({first.positions.shape[1]})", path)
+    if len(parts) == 1:
+        return first
+    return TopicArrays(first.names, np.concatenate([a.log_ns for _, a in parts]),
+                       np.concatenate([a.stamp_ns for _, a in parts]),
+                       np.concatenate([a.positions for _, a in parts]))

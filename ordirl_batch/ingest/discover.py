@@ -1,0 +1,90 @@
+"""Which recordings were given: loose ``.mcap`` files and rosbag2 folders, found recursively.
+
+A rosbag2 folder (``metadata.yaml``, or only ``<folder>_<k>.mcap`` files: ``io.rosbag2``) is one
+recording whose id is the folder's name; its split files are read in order as one. A loose
+``.mcap`` file is one recording whose id is its stem. Folders are searched recursively (hidden
+folders skipped; a bag folder is not searched inside). Two recordings with one id are an error
+naming both.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterable
+from dataclasses import dataclass
+from pathlib import Path
+
+from ordirl_batch.errors import InputDataError, McapInputError
+from ordirl_batch.io.rosbag2 import METADATA_FILE, BagInfo, is_bag_folder, read_bag_info
+
+
+@dataclass(frozen=True)
+class Source:
+    """One recording on disk.
+
+    Attributes:
+        episode_id: the folder's name (bag) or the file's stem (loose file).
+        path: the bag folder or the ``.mcap`` file.
+        bag: the files to read in order (one for a loose file) and ``metadata.yaml``'s topics.
+    """
+
+    episode_id: str
+    path: Path
+    bag: BagInfo
+
+    @property
+    def is_bag(self) -> bool:
+        return self.path.is_dir()
+
+
+def _bag(folder: Path) -> Source:
+    return Source(folder.name, folder, read_bag_info(folder))
+
+
+def _loose(f: Path) -> Source:
+    return Source(f.stem, f, BagInfo(f, (f,)))
+
+
+def _search(root: Path) -> list[Source]:
+    found: list[Source] = []
+    for here, dirs, files in os.walk(root):
+        folder = Path(here)
+        dirs[:] = sorted(d for d in dirs if not d.startswith("."))
+        if folder != root and is_bag_folder(folder):
+            found.append(_bag(folder))
+            dirs[:] = []  # its files are the bag's
+            continue
+        found += [_loose(folder / f) for f in sorted(files)
+                  if f.endswith(".mcap") and (folder / f).is_file()]
+    return found
+
+
+def discover_sources(paths: Iterable[str | Path]) -> list[Source]:
+    """The recordings named by ``paths`` (files, bag folders, folders searched recursively),
+    sorted by id; raises for a path that does not exist, a folder with no recording in it, and
+    two recordings with one id."""
+    found: list[Source] = []
+    for p in map(Path, paths):
+        if p.is_dir():
+            if is_bag_folder(p):
+                found.append(_bag(p))
+                continue
+            inside = _search(p)
+            if not inside:
+                raise McapInputError("folder holds no .mcap files and no rosbag2 folders "
+                                     "(searched recursively)", p)
+            found += inside
+        elif p.is_file():
+            found.append(_bag(p.parent) if p.name == METADATA_FILE else _loose(p))
+        else:
+            raise McapInputError("no such file or folder", p)
+    by_id: dict[str, Source] = {}
+    for s in found:
+        other = by_id.get(s.episode_id)
+        if other is not None and other.path.resolve() != s.path.resolve():
+            raise InputDataError(f"two recordings with the same episode id {s.episode_id!r}: "
+                                 f"{other.path} and {s.path}")
+        by_id[s.episode_id] = s
+    if not by_id:
+        raise McapInputError("no MCAP files given")
+    return sorted(by_id.values(), key=lambda s: s.episode_id)

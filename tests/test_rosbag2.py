@@ -1,0 +1,123 @@
+"""rosbag2 folders as `ros2 bag record` leaves them (written by the rosbags library): one
+episode per folder, split files read in order as one, recursive discovery, metadata.yaml."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import yaml
+
+from ordirl_batch.errors import InputDataError, McapInputError
+from ordirl_batch.ingest.discover import discover_sources
+from ordirl_batch.io.mcap_reader import read_episode
+from tests.fixtures.rosbag2 import Stream, arm_motion
+
+JOINTS = ("j1", "j2", "j3")
+
+
+def _one_arm(seed=0, n=300):
+    t, Y = arm_motion(n, seed=seed)
+    return {"/joint_states": Stream(t, Y, JOINTS)}
+
+
+def test_split_bag_is_one_recording_read_in_order(make_bag):
+    streams = _one_arm(n=300)
+    whole = make_bag("whole", streams)
+    split = make_bag("split", streams, split_at_s=1.234)
+    assert sorted(p.name for p in split.iterdir()) == ["metadata.yaml", "split_0.mcap",
+                                                        "split_1.mcap"]
+    a, b = read_episode(whole), read_episode(split)
+    assert b.files == (split / "split_0.mcap", split / "split_1.mcap")
+    assert b.n_samples == 300 and b.channels == JOINTS and not b.partial
+    np.testing.assert_array_equal(b.positions, streams["/joint_states"].positions)
+    np.testing.assert_array_equal(a.t, b.t)
+    assert b.warnings == ()
+
+
+def test_split_files_listed_out_of_name_order_are_read_in_metadata_order(make_bag):
+    bag = make_bag("rec", _one_arm(), split_at_s=1.5)
+    meta = yaml.safe_load((bag / "metadata.yaml").read_text())
+    # metadata.yaml is the recording order: swap the files' names, keep their order in the list
+    (bag / "rec_0.mcap").rename(bag / "tmp.mcap")
+    (bag / "rec_1.mcap").rename(bag / "rec_0.mcap")
+    (bag / "tmp.mcap").rename(bag / "rec_1.mcap")
+    meta["rosbag2_bagfile_information"]["relative_file_paths"] = ["rec_1.mcap", "rec_0.mcap"]
+    (bag / "metadata.yaml").write_text(yaml.safe_dump(meta))
+    ep = read_episode(bag)
+    np.testing.assert_array_equal(ep.positions, _one_arm()["/joint_states"].positions)
+
+
+def test_bag_without_metadata_yaml_is_read_by_split_index(make_bag):
+    bag = make_bag("killed", _one_arm(), split_at_s=1.0, metadata=False)
+    assert not (bag / "metadata.yaml").exists()
+    ep = read_episode(bag)
+    np.testing.assert_array_equal(ep.positions, _one_arm()["/joint_states"].positions)
+    assert any("no metadata.yaml" in w for w in ep.warnings)
+
+
+def test_metadata_counts_more_than_was_read_is_a_warning(make_bag):
+    bag = make_bag("short", _one_arm())
+    meta = yaml.safe_load((bag / "metadata.yaml").read_text())
+    meta["rosbag2_bagfile_information"]["topics_with_message_count"][0]["message_count"] = 350
+    (bag / "metadata.yaml").write_text(yaml.safe_dump(meta))
+    ep = read_episode(bag)
+    assert "metadata.yaml counts 350 messages on /joint_states, 300 were read" in ep.warnings
+
+
+def test_discovery_is_recursive_and_ids_are_folder_names_and_stems(make_bag, make_episode,
+                                                                   tmp_path):
+    root = tmp_path / "recordings"
+    make_bag("session_a", _one_arm(0), folder=root / "day1")
+    make_bag("session_b", _one_arm(1), folder=root / "day2" / "robot", split_at_s=1.0)
+    make_episode("loose", root / "day2")
+    (root / ".cache").mkdir()
+    make_episode("hidden", root / ".cache")
+    found = discover_sources([root])
+    assert [s.episode_id for s in found] == ["loose", "session_a", "session_b"]
+    assert [s.is_bag for s in found] == [False, True, True]
+    assert [f.name for f in found[2].bag.files] == ["session_b_0.mcap", "session_b_1.mcap"]
+    # a bag folder named directly, or its metadata.yaml, is the same recording
+    assert discover_sources([root / "day1" / "session_a"])[0].bag == found[1].bag
+    assert discover_sources([root / "day1" / "session_a" / "metadata.yaml"])[0].bag == \
+        found[1].bag
+
+
+def test_two_sources_with_one_id_name_both(make_bag, make_episode, tmp_path):
+    bag = make_bag("take_1", _one_arm())
+    loose = make_episode("take_1", tmp_path / "elsewhere")
+    with pytest.raises(InputDataError, match="two recordings with the same episode id "
+                                             "'take_1'") as e:
+        discover_sources([bag.parent, loose])
+    assert str(bag) in str(e.value) and str(loose) in str(e.value)
+
+
+def test_empty_folder_and_bad_metadata(tmp_path, make_bag):
+    (tmp_path / "nothing" / "sub").mkdir(parents=True)
+    with pytest.raises(McapInputError, match="no .mcap files and no rosbag2 folders"):
+        discover_sources([tmp_path / "nothing"])
+    bag = make_bag("b", _one_arm())
+    meta = bag / "metadata.yaml"
+    text = meta.read_text()
+    meta.write_text(text.replace("b_0.mcap", "b_7.mcap"))
+    with pytest.raises(McapInputError, match=r"metadata.yaml: lists b_7.mcap, not in the folder"):
+        discover_sources([bag])
+    meta.write_text(text.replace("storage_identifier: mcap", "storage_identifier: sqlite3"))
+    with pytest.raises(McapInputError, match="storage 'sqlite3' is not read"):
+        discover_sources([bag])
+    meta.write_text("rosbag2_bagfile_information: [unclosed")
+    with pytest.raises(McapInputError, match="metadata.yaml: not valid YAML"):
+        discover_sources([bag])
+
+
+def test_real_rosbag2_bag_folder_is_one_recording_with_its_metadata(data_dir):
+    """The talker bag recorded by rosbag2 itself (tests/data/talker, Apache-2.0)."""
+    (src,) = discover_sources([data_dir])
+    assert src.episode_id == "talker" and src.is_bag
+    assert src.bag.files == (data_dir / "talker" / "talker.mcap",)
+    assert {(t.topic, t.schema_name, t.n_messages) for t in src.bag.topics} == {
+        ("/topic", "std_msgs/msg/String", 10), ("/rosout", "rcl_interfaces/msg/Log", 10),
+        ("/parameter_events", "rcl_interfaces/msg/ParameterEvent", 0)}
+    with pytest.raises(McapInputError) as e:
+        read_episode(data_dir / "talker")
+    assert str(e.value).startswith(f"{data_dir / 'talker'}: no joint-state or pose topic")
+    assert "/topic (std_msgs/msg/String)" in str(e.value)
