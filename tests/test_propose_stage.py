@@ -43,10 +43,14 @@ def test_proposals_are_the_decoded_latent_points_clipped_to_the_data_range(fresh
         box = batch["search_box"]
         assert np.all(z >= box["lower"]) and np.all(z <= box["upper"])
         W, _ = fitted.decode(z)
-        expect = np.clip(promp.trajectory(W, manifest.n_basis, manifest.n_dofs, n_steps)[0], lo, hi)
-        np.testing.assert_allclose(Y, expect, atol=1e-12)
         rec = parse_proposal_record(read_episode(p.path).metadata[PROPOSAL_METADATA])
-        raw = promp.trajectory(W, manifest.n_basis, manifest.n_dofs, n_steps)[0]
+        # The decoded curve at the demos' rate; a proposal slowed down (time_scale > 1, #16)
+        # has more samples of the same curve.
+        assert (Y.shape[0] == n_steps) == (rec.time_scale == 1.0)
+        expect = np.clip(promp.trajectory(W, manifest.n_basis, manifest.n_dofs, Y.shape[0])[0],
+                         lo, hi)
+        np.testing.assert_allclose(Y, expect, atol=1e-12)
+        raw = promp.trajectory(W, manifest.n_basis, manifest.n_dofs, Y.shape[0])[0]
         assert rec.clipped == bool(np.any((raw < lo - 1e-9) | (raw > hi + 1e-9)))
         assert rec.limits == "data" and rec.model_hash == fitted.model_hash
 

@@ -1,5 +1,6 @@
 """Read the ``trajectory_msgs/msg/JointTrajectory`` messages of an MCAP file back (for
-``ordirl check``), decoded by mcap-ros2-support from the file's own message definition."""
+``ordirl check``), decoded by mcap-ros2-support from the file's own message definition, and the
+file's metadata records."""
 
 from __future__ import annotations
 
@@ -59,3 +60,15 @@ def read_trajectories(path: str | Path) -> list[TrajectoryMessage]:
         raise McapInputError(f"cannot read the JointTrajectory messages ({_why(e)})",
                              path) from None
     return out
+
+
+def read_metadata(path: str | Path) -> dict[str, dict[str, str]]:
+    """The MCAP metadata records of a complete file, name -> string map."""
+    path = Path(path)
+    try:
+        with open(path, "rb") as f:
+            return {m.name: dict(m.metadata) for m in make_reader(f).iter_metadata()}
+    except OSError as e:
+        raise McapInputError(f"cannot read file ({e.strerror})", path) from None
+    except Exception as e:  # noqa: BLE001 - a damaged summary section
+        raise McapInputError(f"cannot read the metadata records ({_why(e)})", path) from None

@@ -16,8 +16,7 @@ import numpy as np
 from ordirl_batch.campaign import Campaign
 from ordirl_batch.constants import PROPOSAL_METADATA
 from ordirl_batch.errors import McapInputError
-from ordirl_batch.io.mcap_reader import read_episode
-from ordirl_batch.io.trajectory_reader import read_trajectories
+from ordirl_batch.io.trajectory_reader import read_metadata, read_trajectories
 from ordirl_batch.propose import limits as joint_limits
 from ordirl_batch.propose import preflight
 from ordirl_batch.propose.record import parse_proposal_record
@@ -46,7 +45,7 @@ def check_file(path: str | Path, campaign: str | Path | None = None,
     names = tuple(n for tr in trajectories for n in tr.joint_names)
     Y, V, A = (np.concatenate([getattr(tr, k) for tr in trajectories], axis=1)
                for k in ("positions", "velocities", "accelerations"))
-    metadata = read_episode(path).metadata
+    metadata = read_metadata(path)
     record = (parse_proposal_record(metadata[PROPOSAL_METADATA], path)
               if PROPOSAL_METADATA in metadata else None)
     root = Path(campaign) if campaign is not None else campaign_of(path)
