@@ -16,7 +16,7 @@ proposals move faster than anything demonstrated.
 
 The margin 1.2 was set before this benchmark ran (a safety choice, not tuned on it).
 
-    .venv/bin/python benchmarks/time_scaling.py --seeds 10
+    .venv/bin/python benchmarks/time_scaling.py --seeds 10 [--mode explore]
 """
 
 from __future__ import annotations
@@ -72,10 +72,10 @@ def demo_limits(p: dict) -> tuple[np.ndarray, np.ndarray]:
     return v, a
 
 
-def one_run(seed: int, work: Path, quick: bool) -> dict:
+def one_run(seed: int, work: Path, quick: bool, mode: str = "exploit") -> dict:
     t0 = time.perf_counter()
     root = work / f"campaign_{seed}"
-    run_demo(root, DemoRunConfig(seed=seed, recording=False, quick=quick,
+    run_demo(root, DemoRunConfig(seed=seed, recording=False, quick=quick, mode=mode,
                                  iterations=1 if quick else 4))
     props = proposals_of(root)
     urdf_v = from_urdf(ARM_URDF, props[0]["limits"]["channels"]).velocity
@@ -101,12 +101,14 @@ def one_run(seed: int, work: Path, quick: bool) -> dict:
 
 
 def main(argv: Sequence[str] | None = None) -> dict:
-    args = parse_args(__doc__.splitlines()[0], default_seeds=10, argv=argv)
+    args = parse_args(__doc__.splitlines()[0], default_seeds=10, argv=argv,
+                      extra={"--mode": {"default": "exploit", "choices": ["exploit", "explore"],
+                                        "help": "the demo campaign's mode (ordirl demo --mode)"}})
     setup_numerics()
     runs = []
     with tempfile.TemporaryDirectory(prefix="ordirl_scaling_") as tmp:
         for seed in range(args.seeds):
-            run = one_run(seed, Path(tmp), args.quick)
+            run = one_run(seed, Path(tmp), args.quick, args.mode)
             runs.append(run)
             used = np.array(run["scales"]["demos x 1.2 (used)"])
             print(f"seed {seed}: {int(np.sum(used > 1))}/{run['n']} proposals slowed down "
@@ -125,15 +127,18 @@ def main(argv: Sequence[str] | None = None) -> dict:
                          "n": int(allk.size),
                          "median_factor": float(np.median(scaled)) if scaled.size else None,
                          "max_factor": float(scaled.max()) if scaled.size else None}
-    print_table(f"Proposals that needed time scaling, demo campaign, seeds 0..{args.seeds - 1} "
+    print_table(f"Proposals that needed time scaling, demo campaign ({args.mode}), seeds "
+                f"0..{args.seeds - 1} "
                 f"({'1 iteration, quick' if args.quick else '4 iterations x 5'})",
                 ["limits", "share slowed (95% CI over seeds)", "slowed / all",
                  "median factor", "max factor"], rows)
     bound = {k: sum(r["bound"][k] for r in runs) for k in ("velocity", "acceleration")}
     print(f"binding limit of the slowed proposals (limits used): {bound}")
-    payload = {"seeds": args.seeds, "quick": args.quick, "summary": summary, "bound": bound,
+    payload = {"seeds": args.seeds, "mode": args.mode, "quick": args.quick, "summary": summary,
+               "bound": bound,
                "runs": runs, "demo_margin": DEFAULT_DEMO_MARGIN}
-    write_results(args.out, "time_scaling", payload)
+    write_results(args.out, "time_scaling" + ("" if args.mode == "exploit" else f"_{args.mode}")
+                  + ("_quick" if args.quick else ""), payload)
     return payload
 
 

@@ -329,3 +329,30 @@ def test_one_joint_trajectory_per_arm(tmp_path):
         ep = read_episode(path, entry.topic)
         assert ep.channels == entry.names
         np.testing.assert_array_equal(ep.positions, m.positions[:, cols])
+
+
+def test_near_limit_marks_positions_velocities_and_accelerations():
+    lim = joint_limits.JointLimits(np.array([0.0, -np.inf]), np.array([10.0, np.inf]), "urdf",
+                                   velocity=np.array([1.0, 2.0]),
+                                   acceleration=np.array([np.inf, 4.0]))
+    Y = np.array([[0.5, 0.0], [5.0, 0.0], [9.5, 100.0], [5.0, 0.0], [5.0, 0.0]])
+    V = np.array([[0.0, 0.0], [0.95, 1.7], [0.0, 1.85], [0.0, 0.0], [0.0, 0.0]])
+    A = np.array([[0.0, 0.0], [0.0, 0.0], [0.0, 0.0], [50.0, 3.7], [0.0, 0.0]])
+    near = preflight.near_limit(Y, V, A, lim)
+    np.testing.assert_array_equal(near, [[True, False], [True, False], [True, True],
+                                         [False, True], [False, False]])
+
+
+def test_near_limit_of_a_proposal_file(fitted_campaign_template, tmp_path):
+    from ordirl_batch.propose.check import near_limit_of
+
+    root = campaign_copy(fitted_campaign_template, tmp_path, "camp")
+    report = propose(root, ProposeConfig(seed=1, urdf=urdf_with_velocity(tmp_path, 0.05),
+                                         **FAST))
+    for p in report.proposals:
+        near = near_limit_of(p.path)
+        (tr,) = read_trajectories(p.path)
+        assert near.shape == tr.positions.shape
+        # slowed to the velocity limit: some joint reaches 90% of it somewhere, not everywhere
+        fast = np.abs(tr.velocities) >= 0.9 * 0.05
+        assert fast.any() and np.all(near[fast]) and not near.all()

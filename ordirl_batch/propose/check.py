@@ -76,3 +76,23 @@ def check_file(path: str | Path, campaign: str | Path | None = None,
     clipped = record.clipped_channels if record is not None else ()
     return preflight.report(episode, channels, t * 1e-9, Y, V, A, limits, scale, demos,
                             clipped, start_tolerance)
+
+
+def near_limit_of(path: str | Path) -> np.ndarray | None:
+    """``(T, d)`` bool, where a proposal file's JointTrajectory is within 10% of the limits it
+    was planned against (``preflight.near_limit``); None for a file without them (a pose
+    campaign's, or one not written by ``ordirl propose``)."""
+    path = Path(path)
+    trajectories = read_trajectories(path)
+    metadata = read_metadata(path)
+    if not trajectories or PROPOSAL_METADATA not in metadata:
+        return None
+    record = parse_proposal_record(metadata[PROPOSAL_METADATA], path)
+    if record.joint_limits is None:
+        return None
+    limits = joint_limits.JointLimits.from_json(record.joint_limits)
+    Y, V, A = (np.concatenate([getattr(tr, k) for tr in trajectories], axis=1)
+               for k in ("positions", "velocities", "accelerations"))
+    if Y.shape[1] != limits.n_dofs:
+        return None
+    return preflight.near_limit(Y, V, A, limits)

@@ -196,6 +196,22 @@ def report(episode_id: str, channels: Sequence[str], t_s: np.ndarray, positions:
                      end_v, tuple(warnings))
 
 
+def near_limit(positions: np.ndarray, velocities: np.ndarray, accelerations: np.ndarray,
+               limits: JointLimits, share: float = NEAR_LIMIT) -> np.ndarray:
+    """Where each joint is within ``1 - share`` (10%) of a limit, ``(T, d)`` bool: a position
+    within 10% of the joint's range from a bound, or ``|velocity|`` / ``|acceleration|`` at 90% of
+    its limit or more (unbounded limits never count)."""
+    Y, V, A = (np.asarray(a, dtype=np.float64) for a in (positions, velocities, accelerations))
+    lo, hi = np.asarray(limits.lower), np.asarray(limits.upper)
+    margin = (1 - share) * (hi - lo)  # inf - inf = nan for unbounded: compares False
+    with np.errstate(invalid="ignore"):
+        near = (Y - lo <= margin) | (hi - Y <= margin)
+    near &= np.isfinite(lo) & np.isfinite(hi)
+    near |= np.abs(V) >= share * limits.velocity
+    near |= np.abs(A) >= share * limits.acceleration
+    return near
+
+
 def from_json(d: Mapping) -> Preflight:
     """The inverse of :meth:`Preflight.to_json` (for the view and the status)."""
     keys = ("name", "peak_velocity", "velocity_limit", "peak_acceleration", "acceleration_limit")
