@@ -82,12 +82,14 @@ def one_run(seed: int, work: Path, quick: bool, mode: str = "exploit") -> dict:
     scenarios: dict[str, list[float]] = {"demos x 1.2 (used)": [], "demos x 1.0": [],
                                          "demos x 1.5": [], "URDF velocity, demos x 1.2 accel": []}
     bound = {"velocity": 0, "acceleration": 0}
+    speed = []  # how fast each proposal is against the fastest demonstration (1: as fast)
     for p in props:
         k = p["preflight"]["time_scale"]
         scenarios["demos x 1.2 (used)"].append(k)
         v, a = unscaled_peaks(p)
         v_demo, a_demo = demo_limits(p)
         scenarios["demos x 1.0"].append(needed_scale(v, a, v_demo, a_demo))
+        speed.append(max(float(np.max(v / v_demo)), float(np.sqrt(np.max(a / a_demo)))))
         scenarios["demos x 1.5"].append(needed_scale(v, a, 1.5 * v_demo, 1.5 * a_demo))
         scenarios["URDF velocity, demos x 1.2 accel"].append(
             needed_scale(v, a, urdf_v, DEFAULT_DEMO_MARGIN * a_demo))
@@ -96,7 +98,7 @@ def one_run(seed: int, work: Path, quick: bool, mode: str = "exploit") -> dict:
             kv = np.max(v / np.array(lim["velocity"], dtype=float))
             ka = np.sqrt(np.max(a / np.array(lim["acceleration"], dtype=float)))
             bound["velocity" if kv >= ka else "acceleration"] += 1
-    return {"seed": seed, "n": len(props), "scales": scenarios, "bound": bound,
+    return {"seed": seed, "n": len(props), "scales": scenarios, "bound": bound, "speed": speed,
             "elapsed_s": time.perf_counter() - t0}
 
 
@@ -121,8 +123,8 @@ def main(argv: Sequence[str] | None = None) -> dict:
         m, h = mean_ci95(shares)
         scaled = allk[allk > 1]
         rows.append([name, fmt(m, h, 3), f"{int(scaled.size)}/{allk.size}",
-                     "-" if not scaled.size else f"{np.median(scaled):.3f}",
-                     "-" if not scaled.size else f"{scaled.max():.3f}"])
+                     "-" if not scaled.size else f"{np.median(scaled):.4f}",
+                     "-" if not scaled.size else f"{scaled.max():.4f}"])
         summary[name] = {"share_mean": m, "share_ci95": h, "n_scaled": int(scaled.size),
                          "n": int(allk.size),
                          "median_factor": float(np.median(scaled)) if scaled.size else None,
@@ -134,6 +136,12 @@ def main(argv: Sequence[str] | None = None) -> dict:
                  "median factor", "max factor"], rows)
     bound = {k: sum(r["bound"][k] for r in runs) for k in ("velocity", "acceleration")}
     print(f"binding limit of the slowed proposals (limits used): {bound}")
+    speed = np.concatenate([r["speed"] for r in runs])
+    q = np.percentile(speed, [50, 95, 100])
+    print(f"proposal speed against the fastest demonstration (max over joints of peak velocity "
+          f"ratio and sqrt of peak acceleration ratio): median {q[0]:.3f}, 95th percentile "
+          f"{q[1]:.3f}, max {q[2]:.3f}")
+    summary["speed_vs_demos"] = {"median": q[0], "p95": q[1], "max": q[2]}
     payload = {"seeds": args.seeds, "mode": args.mode, "quick": args.quick, "summary": summary,
                "bound": bound,
                "runs": runs, "demo_margin": DEFAULT_DEMO_MARGIN}
