@@ -356,3 +356,41 @@ def test_near_limit_of_a_proposal_file(fitted_campaign_template, tmp_path):
         # slowed to the velocity limit: some joint reaches 90% of it somewhere, not everywhere
         fast = np.abs(tr.velocities) >= 0.9 * 0.05
         assert fast.any() and np.all(near[fast]) and not near.all()
+
+
+def test_view_colours_proposal_curves_where_near_a_limit(fitted_campaign_template, tmp_path):
+    from ordirl_batch.propose.check import near_limit_of
+    from ordirl_batch.view.recording import build_recording
+    from ordirl_batch.view.trajectories import NEAR_LIMIT_RGB, near_limit_steps
+    from tests.fixtures.view import read_rrd
+
+    root = campaign_copy(fitted_campaign_template, tmp_path, "camp")
+    report = propose(root, ProposeConfig(seed=1, urdf=urdf_with_velocity(tmp_path, 0.05),
+                                         **FAST))
+    channels = Campaign(root).read_manifest().channels
+    build_recording(root, tmp_path / "v.rrd", grid_size=8)
+    rrd = read_rrd(tmp_path / "v.rrd")
+
+    def rgb(packed):
+        return ((packed >> 24) & 255, (packed >> 16) & 255, (packed >> 8) & 255)
+
+    marked = 0
+    for j, ch in enumerate(channels):
+        e = rrd[f"/trajectories/joints/{ch}"]
+        names = e.values("SeriesLines:names")[0]
+        colours = e.columns["SeriesLines:colors"]
+        expect = {p.episode_id: near_limit_steps(near_limit_of(p.path), 101)[:, j]
+                  for p in report.proposals}
+        if not any(m.any() for m in expect.values()):
+            assert len(colours) == 1 and not colours[0][0]  # one static colour per series
+            continue
+        steps = [t["phase"] for t, _ in colours]
+        assert steps == list(range(101))  # colours per phase step
+        for eid, mask in expect.items():
+            k = names.index(eid)
+            got = np.array([rgb(c[k]) == NEAR_LIMIT_RGB for _, c in colours])
+            np.testing.assert_array_equal(got, mask)
+            marked += int(mask.sum())
+        demo = next(k for k, n in enumerate(names) if n.startswith("demo"))
+        assert not any(rgb(c[demo]) == NEAR_LIMIT_RGB for _, c in colours)
+    assert marked > 0

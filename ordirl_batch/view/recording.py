@@ -82,6 +82,24 @@ def _pending_trajectories(data: ViewData, n_steps: int,
     return out
 
 
+def _near_limits(data: ViewData, n_steps: int,
+                 report: RecordingReport) -> dict[str, np.ndarray]:
+    """Proposal id -> ``(n_steps, d)``: where its planned motion is within 10% of a limit."""
+    from ordirl_batch.propose.check import near_limit_of
+
+    out = {}
+    for b in data.batches:
+        for pid, path in zip(b.ids, b.files, strict=True):
+            try:
+                mask = near_limit_of(path)
+            except (OrdirlError, ValueError) as e:
+                report.notes.append(f"proposal {pid}: limits not shown ({e})")
+                continue
+            if mask is not None and mask.shape[1] == data.manifest.n_dofs:
+                out[pid] = trajectories.near_limit_steps(mask, n_steps)
+    return out
+
+
 def _pose_paths(data: ViewData, trajs: list[Trajectory], n_steps: int) -> dict[str, np.ndarray]:
     """End-effector positions from the pose topic of the episodes' own MCAP files, where present."""
     from ordirl_batch.io.mcap_reader import read_episode
@@ -207,6 +225,7 @@ def build_recording(campaign_dir: str | Path, out_path: str | Path | None = None
     pending = _pending_trajectories(data, n_steps, report) if data.batches else []
     report.n_pending = len(pending)
     trajs += pending
+    near = _near_limits(data, n_steps, report) if data.batches else {}
     chain, report.ee_source = _robot_chain(data, urdf)
     if urdf is not None and chain is None:
         report.notes.append("--urdf not used: a pose campaign's paths are its own channels and "
@@ -260,7 +279,8 @@ def build_recording(campaign_dir: str | Path, out_path: str | Path | None = None
             rec.save(tmp, default_blueprint=build_blueprint(layout))
             rec.send_recording_name(f"ordirl campaign {data.root.name}")
             trajectories.log_trajectories(rec, trajs, m.channels, tiers, chain=chain,
-                                          animate=best, ee_override=poses or None)
+                                          animate=best, ee_override=poses or None,
+                                          near_limit=near or None)
             if model is not None:
                 latent.log_latent(rec, model.Z, m_ids, m_tier, m_it, tiers, dims,
                                   mean=mean_at_Z, last_iteration=data.last_iteration)

@@ -3,7 +3,9 @@
 Every episode's trajectory is rebuilt from its ProMP weights (Eq. 9, ``promp.trajectory``) on the
 ``phase`` timeline (a sequence, step ``k`` of ``n_steps``; with the default 101 steps it reads as
 percent of the movement). Proposals not yet executed come from their own MCAP files. Colour is the
-tier (grey for unlabelled); proposals are drawn wider than demonstrations.
+tier (grey for unlabelled); proposals are drawn wider than demonstrations. Where a proposal's
+planned motion is within 10% of a joint limit (position, velocity or acceleration, #16) its curve
+is magenta instead (``NEAR_LIMIT_RGB``, colours per phase step).
 
 Entities:
     ``/trajectories/joints/<channel>``: ``Scalars`` on ``phase``, one series per episode (``E``
@@ -27,6 +29,7 @@ from ordirl_batch.view.kinematics import UrdfChain
 
 DEFAULT_N_STEPS = 101
 ROOT = "trajectories"
+NEAR_LIMIT_RGB = (230, 0, 230)  # magenta: no tier has it
 
 
 @dataclass(frozen=True)
@@ -55,6 +58,16 @@ def resample(Y: np.ndarray, n_steps: int) -> np.ndarray:
     return np.column_stack([np.interp(s_out, s_in, Y[:, j]) for j in range(Y.shape[1])])
 
 
+def near_limit_steps(mask: np.ndarray, n_steps: int) -> np.ndarray:
+    """A per-sample mask ``(T, d)`` (equally spaced in phase) on the ``n_steps`` phase grid: a
+    step is marked if any sample nearest to it is, so that a short excursion stays visible."""
+    mask = np.asarray(mask, dtype=bool)
+    out = np.zeros((n_steps, mask.shape[1]), dtype=bool)
+    idx = np.round(np.linspace(0.0, n_steps - 1, mask.shape[0])).astype(np.int64)
+    np.logical_or.at(out, idx, mask)
+    return out
+
+
 def ee_positions(Y: np.ndarray, channels: Sequence[str],
                  chain: UrdfChain | None) -> np.ndarray | None:
     """End-effector positions ``(T, 3)``: the x, y, z channels of a pose campaign, else the forward
@@ -76,22 +89,39 @@ def series_style(trajectories: Sequence[Trajectory], n_tiers: int) -> dict[str, 
 
 
 def log_joint_series(rec: rr.RecordingStream, trajectories: Sequence[Trajectory],
-                     channels: Sequence[str], n_tiers: int) -> None:
+                     channels: Sequence[str], n_tiers: int,
+                     near_limit: dict[str, np.ndarray] | None = None) -> None:
     """``/trajectories/joints/<channel>``: every episode's series of that channel in one entity.
 
     One entity per channel (not per episode and channel) keeps the recording to a few chunks,
-    which the viewer registers and draws at once.
+    which the viewer registers and draws at once. ``near_limit`` maps episode ids to
+    ``(n_steps, d)`` masks; a channel with a marked step gets its colours per step (magenta
+    there, the tier elsewhere) instead of one static colour per series.
     """
     if not trajectories:
         return
     Y = np.stack([t.Y for t in trajectories])  # (E, n_steps, d)
-    steps = np.arange(Y.shape[1])
-    lines = rr.SeriesLines(**series_style(trajectories, n_tiers))
+    E, n_steps = Y.shape[:2]
+    steps = np.arange(n_steps)
+    style_kw = series_style(trajectories, n_tiers)
+    near = np.zeros((E, n_steps, len(channels)), dtype=bool)
+    for e, t in enumerate(trajectories):
+        if near_limit and t.episode_id in near_limit:
+            near[e] = near_limit[t.episode_id]
     for j, name in enumerate(channels):
         path = rr.new_entity_path([ROOT, "joints", name])
-        rec.log(path, lines, static=True)
-        rec.send_columns(path, indexes=[rr.TimeColumn("phase", sequence=steps)],
-                         columns=rr.Scalars.columns(scalars=Y[:, :, j].T))  # (n_steps, E)
+        columns = [*rr.Scalars.columns(scalars=Y[:, :, j].T)]  # (n_steps, E)
+        if near[:, :, j].any():
+            # Static colours would hide the temporal ones: log the names and widths only.
+            rec.log(path, rr.SeriesLines(names=style_kw["names"], widths=style_kw["widths"]),
+                    static=True)
+            rgb = np.broadcast_to(np.asarray(style_kw["colors"], dtype=np.uint8)[None],
+                                  (n_steps, E, 3)).copy()
+            rgb[near[:, :, j].T] = NEAR_LIMIT_RGB
+            columns += rr.SeriesLines.columns(colors=rgb.reshape(-1, 3)).partition([E] * n_steps)
+        else:
+            rec.log(path, rr.SeriesLines(**style_kw), static=True)
+        rec.send_columns(path, indexes=[rr.TimeColumn("phase", sequence=steps)], columns=columns)
 
 
 def log_ee_paths(rec: rr.RecordingStream, paths: dict[str, np.ndarray],
@@ -112,7 +142,8 @@ def log_ee_paths(rec: rr.RecordingStream, paths: dict[str, np.ndarray],
 def log_trajectories(rec: rr.RecordingStream, trajectories: Sequence[Trajectory],
                      channels: Sequence[str], tiers: Sequence[str], *,
                      chain: UrdfChain | None = None, animate: Trajectory | None = None,
-                     ee_override: dict[str, np.ndarray] | None = None) -> None:
+                     ee_override: dict[str, np.ndarray] | None = None,
+                     near_limit: dict[str, np.ndarray] | None = None) -> None:
     """Log the ``/trajectories`` subtree.
 
     Args:
@@ -123,9 +154,11 @@ def log_trajectories(rec: rr.RecordingStream, trajectories: Sequence[Trajectory]
         animate: the episode the robot model plays on the ``phase`` timeline.
         ee_override: episode id -> end-effector positions ``(T, 3)`` measured elsewhere (the pose
             topic of its MCAP), used when neither pose channels nor ``chain`` give them.
+        near_limit: episode id -> ``(n_steps, d)`` where its planned motion is within 10% of a
+            limit (:func:`near_limit_steps` of ``propose.check.near_limit_of``).
     """
     n_tiers = len(tiers)
-    log_joint_series(rec, trajectories, channels, n_tiers)
+    log_joint_series(rec, trajectories, channels, n_tiers, near_limit)
     paths = {}
     for t in trajectories:
         P = ee_positions(t.Y, channels, chain)
