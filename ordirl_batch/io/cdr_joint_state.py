@@ -22,6 +22,7 @@ bytes; an empty float64 array has no padding.
 
 from __future__ import annotations
 
+import functools
 import re
 import struct
 from dataclasses import dataclass
@@ -99,8 +100,13 @@ def is_standard_schema(schema: Schema | None) -> bool:
     if (schema is None or schema.name != JOINT_STATE_SCHEMA
             or schema.encoding != ROS2_SCHEMA_ENCODING):
         return False
+    return _is_standard_text(bytes(schema.data))
+
+
+@functools.lru_cache(maxsize=64)
+def _is_standard_text(data: bytes) -> bool:
     try:
-        text = schema.data.decode()
+        text = data.decode()
     except UnicodeDecodeError:
         return False
     sections: dict[str, list[str]] = {"": []}
@@ -139,14 +145,15 @@ class _Layout:
     def key(self) -> tuple:
         return (self.names, *(n for _, n in self.arrays))
 
-    def value_mask(self, length: int) -> np.ndarray:
-        """True on the bytes that are not values (compared across messages of one layout)."""
-        mask = np.ones(length, dtype=bool)
-        mask[4:12] = False  # the stamp
+    def fixed_ranges(self) -> list[tuple[int, int]]:
+        """Byte ranges ``[a, b)`` that are not values (equal across messages of one layout):
+        all but the stamp and the three float arrays; trailing bytes are ignored, as by
+        mcap-ros2-support."""
+        out, at = [(0, 4)], 12  # encapsulation header; the stamp is 4:12
         for off, n in self.arrays:
-            mask[off:off + 8 * n] = False
-        mask[self.end:] = False  # trailing bytes are ignored, as by mcap-ros2-support
-        return mask
+            out.append((at, off))
+            at = off + 8 * n
+        return [(a, b) for a, b in out if b > a]
 
 
 def _parse_layout(p: bytes) -> _Layout | None:
@@ -275,8 +282,9 @@ def _fast_groups(block: MessageBlock, groups: list, todo: np.ndarray) -> None:
     for L in np.unique(lengths).tolist():
         idx = np.flatnonzero(lengths == L)
         starts = offsets[idx]
-        if idx.size > 1 and np.all(np.diff(starts) == L):  # back to back: a view, no copy
-            rows = np.ndarray((idx.size, L), np.uint8, data, int(starts[0]), (L, 1))
+        step = int(starts[1] - starts[0]) if idx.size > 1 else L
+        if step >= L and (idx.size < 3 or (np.diff(starts) == step).all()):  # a view, no copy
+            rows = np.ndarray((idx.size, L), np.uint8, data, int(starts[0]), (step, 1))
         else:
             rows = data[starts[:, None] + np.arange(L)]
         left = np.ones(idx.size, dtype=bool)
@@ -287,13 +295,31 @@ def _fast_groups(block: MessageBlock, groups: list, todo: np.ndarray) -> None:
                 todo[idx[left]] = True
                 break
             n_layouts += 1
-            mask = lay.value_mask(L)
             cand = np.flatnonzero(left)
             sub = rows if cand.size == idx.size else rows[cand]
-            same = (sub[:, mask] == rows[r0, mask]).all(axis=1)
+            same = np.ones(cand.size, dtype=bool)
+            for a, b in lay.fixed_ranges():
+                same &= _equal_bytes(sub, rows[r0], a, b)
             hit = cand[same]
             left[hit] = False
             groups.append((idx[hit], lay, rows[hit] if hit.size < idx.size else rows))
+
+
+def _equal_bytes(rows: np.ndarray, row: np.ndarray, a: int, b: int) -> np.ndarray:
+    """``(rows[:, a:b] == row[a:b]).all(axis=1)`` for uint8 ``rows (m, L)``, compared in words
+    of 8, 4, 2 and 1 bytes (a byte-wise comparison costs several times more)."""
+    same = np.ones(rows.shape[0], dtype=bool)
+    n8 = (b - a) // 8
+    if n8 > 1:
+        eq = rows[:, a:a + 8 * n8].view("<u8") == row[a:a + 8 * n8].view("<u8")
+        if not eq.all():  # the usual case (all equal) costs one flat reduction
+            same &= eq.all(axis=1)
+        a += 8 * n8
+    for size, dtype in ((8, "<u8"), (4, "<u4"), (2, "<u2"), (1, "u1")):
+        while b - a >= size:
+            same &= rows[:, a:a + size].view(dtype)[:, 0] == row[a:a + size].view(dtype)[0]
+            a += size
+    return same
 
 
 def _ros2_decoder(block: MessageBlock, path: str | Path):
@@ -317,18 +343,23 @@ def _runs(kind: np.ndarray, keys: list[tuple], per_key: dict[int, list], stamps:
     # Each key's values in message order: stack its pieces, sort by message index.
     stacked = {}
     for k, pieces in per_key.items():
+        if len(pieces) == 1:  # one layout group: already in message order
+            stacked[k] = pieces[0]
+            continue
         idx = np.concatenate([p[0] for p in pieces])
         order = np.argsort(idx, kind="stable")
         arrs = [np.concatenate([p[1][j] for p in pieces])[order] for j in range(3)]
         stacked[k] = (idx[order], arrs)
-    cuts = np.flatnonzero(np.diff(kind)) + 1
-    bounds = np.concatenate([[0], cuts, [n]])
+    cuts = np.flatnonzero(kind[1:] != kind[:-1]) + 1
+    bounds = [0, *cuts.tolist(), n]
     runs = []
-    for a, b in zip(bounds[:-1].tolist(), bounds[1:].tolist(), strict=True):
+    for a, b in zip(bounds[:-1], bounds[1:], strict=True):
         k = int(kind[a])
         idx, arrs = stacked[k]
         i0 = int(np.searchsorted(idx, a))
         i1 = i0 + (b - a)
-        runs.append(JointStateRun(keys[k][0], a, b, log_time[a:b].copy(), stamps[a:b].copy(),
-                                  *(x[i0:i1] for x in arrs)))
+        whole = b - a == n
+        runs.append(JointStateRun(keys[k][0], a, b, log_time if whole else log_time[a:b].copy(),
+                                  stamps if whole else stamps[a:b].copy(),
+                                  *(x if i1 - i0 == x.shape[0] else x[i0:i1] for x in arrs)))
     return tuple(runs)

@@ -131,26 +131,60 @@ class _Truncated(Exception):
     """The file ends inside a record."""
 
 
+@dataclass
+class _Piece:
+    """Messages of one channel from one record or one run of a chunk: payload ``k`` is
+    ``data[offsets[k]:offsets[k] + lengths[k]]``. A run of equal-length records inside a chunk
+    is a strided view of the chunk (``stride`` set, no copy) until it has to be compacted."""
+
+    data: np.ndarray
+    offsets: np.ndarray
+    lengths: np.ndarray
+    log_time: np.ndarray
+    stride: int | None = None
+
+    def compact(self) -> _Piece:
+        if self.stride is None:
+            return self
+        m, L = len(self.lengths), int(self.lengths[0]) if len(self.lengths) else 0
+        rows = np.ndarray((m, L), np.uint8, self.data, int(self.offsets[0]) if m else 0,
+                          (self.stride, 1))
+        return _Piece(rows.reshape(-1), np.arange(m, dtype=np.int64) * L, self.lengths,
+                      self.log_time)
+
+
 class _Collector:
-    """Accumulates kept messages per channel as numpy pieces."""
+    """Accumulates kept messages per channel. A channel's first piece may stay a view of its
+    chunk (the usual one-chunk, one-topic file is never copied); a view holding less than half
+    of its chunk, and every piece once a channel has several, are copied, so a kept channel
+    never holds more than its own bytes plus one chunk."""
 
     def __init__(self) -> None:
-        self.pieces: dict[int, list[tuple[np.ndarray, np.ndarray, np.ndarray]]] = {}
+        self.pieces: dict[int, list[_Piece]] = {}
 
-    def add(self, ch_id: int, payloads: np.ndarray, lengths: np.ndarray,
-            log_time: np.ndarray) -> None:
-        """``payloads``: concatenated bytes (1-D uint8) of messages with ``lengths``."""
-        self.pieces.setdefault(ch_id, []).append((payloads, lengths, log_time))
+    def add(self, ch_id: int, piece: _Piece, chunk_size: int) -> None:
+        have = self.pieces.setdefault(ch_id, [])
+        if have:
+            have[:] = [p.compact() for p in have]
+            piece = piece.compact()
+        elif piece.stride is not None and 2 * int(piece.lengths.sum()) < chunk_size:
+            piece = piece.compact()
+        have.append(piece)
 
     def blocks(self, scan: McapScan) -> dict[int, MessageBlock]:
         out = {}
         for ch_id, pieces in self.pieces.items():
-            data = np.concatenate([p[0] for p in pieces]) if len(pieces) > 1 else pieces[0][0]
-            lengths = np.concatenate([p[1] for p in pieces]).astype(np.int64)
-            log_time = np.concatenate([p[2] for p in pieces]).astype(np.int64)
+            ch = scan.channels[ch_id]
+            if len(pieces) == 1:
+                p = pieces[0]
+                out[ch_id] = MessageBlock(ch, scan.schema_of(ch), p.log_time, p.data,
+                                          p.offsets, p.lengths)
+                continue
+            data = np.concatenate([p.data for p in pieces])
+            lengths = np.concatenate([p.lengths for p in pieces])
+            log_time = np.concatenate([p.log_time for p in pieces])
             offsets = np.zeros_like(lengths)
             np.cumsum(lengths[:-1], out=offsets[1:])
-            ch = scan.channels[ch_id]
             out[ch_id] = MessageBlock(ch, scan.schema_of(ch), log_time, data, offsets, lengths)
         return out
 
@@ -238,8 +272,10 @@ class _FileReader:
         try:
             if op == Opcode.MESSAGE:
                 ch_id, _, log_time, _ = _MSG.unpack_from(body, 0)
-                self._message(ch_id, np.frombuffer(body, np.uint8, offset=_MSG_HEAD),
-                              np.array([len(body) - _MSG_HEAD]), np.array([log_time]))
+                n = len(body) - _MSG_HEAD
+                self._message(ch_id, _Piece(np.frombuffer(body, np.uint8, offset=_MSG_HEAD),
+                                            np.zeros(1, np.int64), np.array([n], np.int64),
+                                            np.array([log_time], np.int64)), 0)
                 return
             stream = ReadDataStream(io.BytesIO(body))
             if op == Opcode.SCHEMA:
@@ -257,9 +293,8 @@ class _FileReader:
             raise McapInputError(f"malformed record at byte {where} ({_why(e)})",
                                  self.path) from None
 
-    def _message(self, ch_id: int, payloads: np.ndarray, lengths: np.ndarray,
-                 log_time: np.ndarray) -> None:
-        self.scan.counts[ch_id] = self.scan.counts.get(ch_id, 0) + len(lengths)
+    def _message(self, ch_id: int, piece: _Piece, chunk_size: int) -> None:
+        self.scan.counts[ch_id] = self.scan.counts.get(ch_id, 0) + len(piece.lengths)
         keep = self.kept.get(ch_id)
         if keep is None:
             ch = self.scan.channels.get(ch_id)
@@ -268,7 +303,7 @@ class _FileReader:
             keep = self.keep_fn is None or bool(self.keep_fn(ch, self.scan.schema_of(ch)))
             self.kept[ch_id] = keep
         if keep:
-            self.collector.add(ch_id, payloads, lengths, log_time)
+            self.collector.add(ch_id, piece, chunk_size)
 
     # --- chunks ----------------------------------------------------------------------
     def _chunk(self, body: bytes, where: int) -> None:
@@ -299,6 +334,7 @@ class _FileReader:
     def _chunk_records(self, raw: bytes, where: int) -> None:
         """Walk the records of a decompressed chunk; runs of equal-length messages in numpy."""
         n, pos = len(raw), 0
+        data = np.frombuffer(raw, np.uint8)
         while pos < n:
             if pos + _REC.size > n:
                 raise McapInputError(f"corrupt chunk at byte {where} (a record header runs past "
@@ -325,15 +361,21 @@ class _FileReader:
                 ok = (ops == Opcode.MESSAGE) & (lens == length)
                 m = k if ok.all() else int(np.argmin(ok))
             body = pos + _REC.size
+            first, L = body + _MSG_HEAD, length - _MSG_HEAD
             ch = np.ndarray((m,), "<u2", raw, body, (stride,))
-            log_time = np.ndarray((m,), "<u8", raw, body + 6, (stride,))
-            payloads = np.ndarray((m, length - _MSG_HEAD), np.uint8, raw, body + _MSG_HEAD,
-                                  (stride, 1))
-            for c in np.unique(ch) if m > 1 else ch:
-                sel = slice(None) if m == 1 or (ch == c).all() else ch == c
-                p = payloads[sel]
-                self._message(int(c), np.ascontiguousarray(p).reshape(-1),
-                              np.full(p.shape[0], length - _MSG_HEAD), log_time[sel].copy())
+            log_time = np.ndarray((m,), "<u8", raw, body + 6, (stride,)).astype(np.int64)
+            if m == 1 or (ch == ch[0]).all():  # one channel: a strided view of the chunk
+                self._message(int(ch[0]), _Piece(
+                    data, first + stride * np.arange(m, dtype=np.int64),
+                    np.full(m, L, dtype=np.int64), log_time, stride), n)
+            else:
+                rows = np.ndarray((m, L), np.uint8, raw, first, (stride, 1))
+                for c in np.unique(ch).tolist():
+                    sel = ch == c
+                    k = int(sel.sum())
+                    self._message(c, _Piece(rows[sel].reshape(-1),
+                                            np.arange(k, dtype=np.int64) * L,
+                                            np.full(k, L, dtype=np.int64), log_time[sel]), n)
             pos += stride * m
 
 
