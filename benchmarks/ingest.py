@@ -1,25 +1,45 @@
-"""Ingest throughput against raw MCAP read-and-decode, and the ProMP fit of 1,000 demos.
+"""Ingest throughput on generated bags, beside mcap-ros2-support's decode and the read ceiling.
 
-    python benchmarks/ingest.py [--n-demos 200] [--workers 2]
+    nice -n 10 python benchmarks/ingest.py [--n-demos 2000] [--workers 2] [--quick]
 
-Generates demos (7 joints, 5 s at 250 Hz, ROS 2 JointState CDR via ``write_episode``) in a temp
-folder, then times, in this process:
-  raw   - reading and decoding every message of every file with the mcap reader
-          (``make_reader(..., decoder_factories=[mcap_ros2 DecoderFactory])``), one process;
-  ingest - the whole ``ordirl ingest LOGS --labels ... --campaign ...`` command (typer app),
-          with ``--workers N`` and with ``--workers 1``;
-and prints messages/s and demos/s of both and their ratio (target >= 0.5), plus the ProMP fit of
-1,000 aligned demos (target < 1 s).
+Bags: ``--n-demos`` files of 5 s at 250 Hz, 7 joints (ROS 2 JointState CDR written by
+mcap-ros2-support through ``write_episode``, zstd chunks), generated once into a cache folder
+under /tmp (``--cache``) and reused. In ONE run, on the same files (page cache warm):
+
+  mcap-ros2-support - ``make_reader(..., decoder_factories=[DecoderFactory()])`` and
+                      ``iter_decoded_messages`` over every file, one process (the baseline);
+  ceiling           - read each file's bytes, find its chunk records, decompress them; no
+                      record parsing, no decoding (one process, and two);
+  local             - the whole ``ordirl ingest LOGS --labels ... --campaign ...`` command
+                      (typer app, in this process), ``--engine local --workers N``;
+  ray               - the same with ``--engine ray`` (a local Ray with this machine's cores is
+                      started and stopped inside the command), and with ``--ray-address`` of a
+                      Ray started beforehand (in another process, stopped afterwards);
+  peak RSS          - ``ordirl ingest`` in a subprocess per engine, its whole process tree
+                      sampled every 50 ms (sum of RSS of the command and all its descendants:
+                      pool workers, or Ray's gcs/raylet/workers), and the command's own peak;
+  ProMP fit         - 1,000 aligned demos (target < 1 s).
+
+Results of the engines are compared: dataset.parquet frame-equal (same row order) and manifest
+equal. Throughput is messages/s (1,251 messages a bag) and bags/s; ratios are to the baseline and
+to the one-process ceiling, from the same run. The load (``os.getloadavg``) is printed before and
+after: the machine's cores may be shared.
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
+import json
 import os
+import shutil
 import statistics
+import struct
+import subprocess
 import sys
 import tempfile
+import textwrap
+import threading
 import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
@@ -28,6 +48,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
+import zstandard  # noqa: E402
 from mcap.reader import make_reader  # noqa: E402
 from mcap_ros2.decoder import DecoderFactory  # noqa: E402
 from typer.testing import CliRunner  # noqa: E402
@@ -38,8 +59,10 @@ from ordirl_batch.io.mcap_writer import write_episode  # noqa: E402
 
 JOINTS = tuple(f"lbr_iiwa_joint_{i}" for i in range(1, 8))
 RATE, DURATION = 250.0, 5.0
+REPO = Path(__file__).resolve().parent.parent
 
 
+# --- the bags ----------------------------------------------------------------------------------
 def _write_demo(args: tuple[Path, int]) -> None:
     path, seed = args
     rng = np.random.default_rng(seed)
@@ -52,9 +75,16 @@ def _write_demo(args: tuple[Path, int]) -> None:
     write_episode(path, (t * 1e9).astype(np.int64), q, JOINTS)
 
 
-def generate(folder: Path, n: int, workers: int) -> Path:
+def generate(cache: Path, n: int, workers: int) -> tuple[Path, Path]:
+    """``n`` bags (seeds 0..n-1) and labels.csv in ``cache/n{n}``, made once."""
+    folder = cache / f"n{n}"
+    logs, done = folder / "logs", folder / "complete"
+    if done.is_file():
+        return logs, folder / "labels.csv"
+    shutil.rmtree(folder, ignore_errors=True)
+    logs.mkdir(parents=True)
     with ProcessPoolExecutor(workers) as pool:
-        list(pool.map(_write_demo, [(folder / f"bench_{i:04d}.mcap", i) for i in range(n)],
+        list(pool.map(_write_demo, [(logs / f"bench_{i:04d}.mcap", i) for i in range(n)],
                       chunksize=8))
     labels = folder / "labels.csv"
     with open(labels, "w", newline="") as f:
@@ -62,11 +92,13 @@ def generate(folder: Path, n: int, workers: int) -> Path:
         w.writerow(["episode_id", "tier"])
         for i in range(n):
             w.writerow([f"bench_{i:04d}", i % 3])
-    return labels
+    done.write_text("ok\n")
+    return logs, labels
 
 
-def raw_read(files: list[Path]) -> int:
-    """Read and decode every message with the mcap reader; returns the message count."""
+# --- the baselines ---------------------------------------------------------------------------
+def ros2_decode(files: list[Path]) -> int:
+    """mcap-ros2-support: read and decode every message; returns the message count."""
     n = 0
     factory = DecoderFactory()
     for f in files:
@@ -77,55 +109,234 @@ def raw_read(files: list[Path]) -> int:
     return n
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--n-demos", type=int, default=200)
+_REC = struct.Struct("<BQ")
+_CHUNK = struct.Struct("<QQQI")
+
+
+def ceiling(files: list[Path]) -> int:
+    """Read each file's bytes and decompress its chunks (nothing parsed inside them); returns
+    the uncompressed bytes. The least any reader of these files must do."""
+    total = 0
+    dctx = zstandard.ZstdDecompressor()
+    for f in files:
+        data = f.read_bytes()
+        pos = 8
+        while pos + 9 <= len(data):
+            op, length = _REC.unpack_from(data, pos)
+            body = pos + 9
+            if op == 0x06:  # chunk
+                _, _, size, _ = _CHUNK.unpack_from(data, body)
+                (n_comp,) = struct.unpack_from("<I", data, body + 28)
+                at = body + 32 + n_comp
+                (n_data,) = struct.unpack_from("<Q", data, at)
+                total += len(dctx.decompress(data[at + 8:at + 8 + n_data], max_output_size=size))
+            elif op == 0x0F:  # data end: the summary follows
+                break
+            pos = body + length
+    return total
+
+
+def ceiling_parallel(files: list[Path], workers: int) -> int:
+    parts = [files[i::workers] for i in range(workers)]
+    with ProcessPoolExecutor(workers) as pool:
+        return sum(pool.map(ceiling, parts))
+
+
+# --- ordirl ingest ---------------------------------------------------------------------------
+def ingest_in_process(logs: Path, labels: Path, campaign: Path, *args: str) -> float:
+    t0 = time.perf_counter()
+    result = CliRunner().invoke(app, ["ingest", str(logs), "--labels", str(labels),
+                                      "--campaign", str(campaign), "--no-progress", *args])
+    t = time.perf_counter() - t0
+    if result.exit_code != 0:
+        sys.exit(f"ingest {' '.join(args)} failed: {result.output}")
+    return t
+
+
+class TreeRss:
+    """Samples the memory of a process and all its descendants (psutil) every ``dt`` seconds:
+    peak of the command's RSS, of the sum of RSS over the tree (counts shared pages once per
+    process: an upper bound), and of the sum of PSS (shared pages split among their users; read
+    every 5th sample, it costs more)."""
+
+    def __init__(self, pid: int, dt: float = 0.05) -> None:
+        import psutil
+
+        self.root = psutil.Process(pid)
+        self.dt, self.peak_tree, self.peak_root, self.peak_pss = dt, 0, 0, 0
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        import psutil
+
+        k = 0
+        while not self._stop.is_set():
+            try:
+                procs = [self.root, *self.root.children(recursive=True)]
+            except psutil.Error:
+                return
+            total = pss = 0
+            for p in procs:
+                try:
+                    rss = p.memory_info().rss
+                    if k % 5 == 0:
+                        pss += p.memory_full_info().pss
+                except psutil.Error:
+                    continue
+                total += rss
+                if p.pid == self.root.pid:
+                    self.peak_root = max(self.peak_root, rss)
+            self.peak_tree = max(self.peak_tree, total)
+            self.peak_pss = max(self.peak_pss, pss)
+            k += 1
+            time.sleep(self.dt)
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._thread.join()
+
+
+def ingest_subprocess(logs: Path, labels: Path, campaign: Path, *args: str) -> dict:
+    """``ordirl ingest`` as its own process: wall time (interpreter start included), peak RSS."""
+    cmd = [sys.executable, "-c", "from cli.main import app; app()", "ingest", str(logs),
+           "--labels", str(labels), "--campaign", str(campaign), "--no-progress", *args]
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    t0 = time.perf_counter()
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    sampler = TreeRss(proc.pid)
+    out, err = proc.communicate()
+    wall = time.perf_counter() - t0
+    sampler.stop()
+    if proc.returncode != 0:
+        sys.exit(f"ordirl ingest {' '.join(args)} failed: {err.strip()}")
+    return {"wall": wall, "tree": sampler.peak_tree, "root": sampler.peak_root,
+            "pss": sampler.peak_pss}
+
+
+def start_ray_cluster(cpus: int) -> tuple[subprocess.Popen, str]:
+    """A local Ray started by another process (as a cluster someone else runs); its address."""
+    code = textwrap.dedent(f"""
+        import logging, sys, ray
+        ray.init(num_cpus={cpus}, include_dashboard=False, logging_level=logging.ERROR)
+        print(ray.get_runtime_context().gcs_address, flush=True)
+        sys.stdin.read()  # until the benchmark closes our stdin
+        ray.shutdown()
+    """)
+    proc = subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.PIPE,
+                            stdout=subprocess.PIPE, text=True)
+    address = proc.stdout.readline().strip()
+    if not address:
+        sys.exit("could not start a Ray cluster for --ray-address")
+    return proc, address
+
+
+def same_results(a: Path, b: Path) -> bool:
+    import polars as pl
+
+    return (pl.read_parquet(a / "dataset.parquet").equals(pl.read_parquet(b / "dataset.parquet"))
+            and json.loads((a / "manifest.json").read_text())
+            == json.loads((b / "manifest.json").read_text()))
+
+
+# --- the run ---------------------------------------------------------------------------------
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--n-demos", type=int, default=2000)
     ap.add_argument("--workers", type=int, default=2)
-    args = ap.parse_args()
-    with tempfile.TemporaryDirectory() as tmp:
-        logs = Path(tmp) / "logs"
-        logs.mkdir()
-        t0 = time.perf_counter()
-        labels = generate(logs, args.n_demos, args.workers)
-        files = sorted(logs.glob("*.mcap"))
-        size = sum(f.stat().st_size for f in files)
-        print(f"generated {len(files)} demos (7 joints, {DURATION:g} s at {RATE:g} Hz), "
-              f"{size / 1e6:.1f} MB, in {time.perf_counter() - t0:.1f} s; cpus: {os.cpu_count()}")
+    ap.add_argument("--cache", type=Path,
+                    default=Path(tempfile.gettempdir()) / "ordirl-bench-ingest")
+    ap.add_argument("--quick", action="store_true", help="40 bags (smoke run)")
+    ap.add_argument("--no-ray", action="store_true", help="skip the Ray engine")
+    args = ap.parse_args(argv)
+    n_demos = 40 if args.quick else args.n_demos
+    load0 = os.getloadavg()
+    t0 = time.perf_counter()
+    logs, labels = generate(args.cache, n_demos, args.workers)
+    files = sorted(logs.glob("*.mcap"))
+    size = sum(f.stat().st_size for f in files)
+    print(f"{len(files)} bags (7 joints, {DURATION:g} s at {RATE:g} Hz), {size / 1e6:.1f} MB on "
+          f"disk, ready in {time.perf_counter() - t0:.1f} s (cache {logs}); cpus: "
+          f"{os.cpu_count()}; load before: {' '.join(f'{x:.2f}' for x in load0)}")
+    ceiling(files)  # warm the page cache
 
-        raw_read(files[:5])  # warm the page cache and the imports
-        t0 = time.perf_counter()
-        n_msgs = raw_read(files)
-        t_raw = time.perf_counter() - t0
+    times: dict[str, float] = {}
+    t0 = time.perf_counter()
+    n_msgs = ros2_decode(files)
+    times["mcap-ros2-support read+decode (1 process)"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    raw_bytes = ceiling(files)
+    times["ceiling: read + decompress (1 process)"] = t_ceil = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    ceiling_parallel(files, args.workers)
+    times[f"ceiling: read + decompress ({args.workers} processes)"] = time.perf_counter() - t0
 
-        t_ingest = {}
-        for workers in sorted({1, args.workers}, reverse=True):
-            t0 = time.perf_counter()
-            result = CliRunner().invoke(app, [
-                "ingest", str(logs), "--labels", str(labels), "--campaign",
-                str(Path(tmp) / f"campaign_{workers}"), "--workers", str(workers),
-                "--no-progress"])
-            t_ingest[workers] = time.perf_counter() - t0
-            if result.exit_code != 0:
-                sys.exit(f"ingest failed: {result.output}")
+    work = Path(tempfile.mkdtemp(prefix="ordirl-bench-ingest-"))
+    same = {}
+    rss = {}
+    try:
+        key_local = f"ordirl ingest --engine local --workers {args.workers}"
+        times[key_local] = ingest_in_process(logs, labels, work / "local", "--workers",
+                                             str(args.workers))
+        if not args.no_ray:
+            times["ordirl ingest --engine ray (starts a local Ray)"] = ingest_in_process(
+                logs, labels, work / "ray", "--engine", "ray")
+            same["ray"] = same_results(work / "local", work / "ray")
+            cluster, address = start_ray_cluster(os.cpu_count() or 1)
+            try:
+                times["ordirl ingest --engine ray --ray-address (Ray running)"] = \
+                    ingest_in_process(logs, labels, work / "ray_addr", "--engine", "ray",
+                                      "--ray-address", address)
+            finally:
+                cluster.stdin.close()
+                cluster.wait(60)
+            same["ray --ray-address"] = same_results(work / "local", work / "ray_addr")
+        rss["local"] = ingest_subprocess(logs, labels, work / "rss_local", "--workers",
+                                         str(args.workers))
+        same["local (subprocess)"] = same_results(work / "local", work / "rss_local")
+        if not args.no_ray:
+            rss["ray"] = ingest_subprocess(logs, labels, work / "rss_ray", "--engine", "ray")
+            same["ray (subprocess)"] = same_results(work / "local", work / "rss_ray")
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+    load1 = os.getloadavg()
 
+    t_base = times["mcap-ros2-support read+decode (1 process)"]
+    t_local = times[key_local]
     n = len(files)
-    print(f"raw read+decode (mcap reader, 1 process): {n_msgs / t_raw:10.0f} msgs/s "
-          f"{n / t_raw:7.1f} demos/s  ({t_raw:.2f} s)")
-    for workers, t in t_ingest.items():
-        print(f"ordirl ingest (whole command, {workers} worker(s)): {n_msgs / t:10.0f} msgs/s "
-              f"{n / t:7.1f} demos/s  ({t:.2f} s)  ratio ingest / raw: {t_raw / t:.2f}"
-              f"  (target >= 0.5)")
+    print(f"\n{n} bags, {n_msgs} messages, {raw_bytes / 1e6:.0f} MB decompressed\n")
+    print("| what | wall s | messages/s | bags/s | x mcap-ros2-support | x ceiling (1 proc) |")
+    print("|---|---:|---:|---:|---:|---:|")
+    for name, t in times.items():
+        print(f"| {name} | {t:.2f} | {n_msgs / t:,.0f} | {n / t:,.1f} | {t_base / t:.2f} | "
+              f"{t_ceil / t:.2f} |")
+    print(f"\nlocal ingest: {t_base / t_local:.2f}x mcap-ros2-support (target >= 3), "
+          f"{t_ceil / t_local:.2f}x the one-process ceiling (target >= 0.5)")
+    for name, t in times.items():
+        if "--engine ray" in name:
+            print(f"{name}: wall {t / t_local:.2f}x local (target <= 1.3)")
+    for name, ok in same.items():
+        print(f"identical to local ({name}): {'yes' if ok else 'NO'}")
+    for engine, r in rss.items():
+        print(f"ordirl ingest --engine {engine} as a process: wall {r['wall']:.2f} s; peak "
+              f"memory (target < 1024 MiB): command RSS {r['root'] / 2**20:.0f} MiB, process "
+              f"tree RSS sum {r['tree'] / 2**20:.0f} MiB, tree PSS sum {r['pss'] / 2**20:.0f} MiB")
 
     rng = np.random.default_rng(0)
     Y = rng.normal(size=(1000, 100, 7))
     promp.fit_weights(Y, 12)
-    times = []
+    fit = []
     for _ in range(7):
         t0 = time.perf_counter()
         promp.fit_weights(Y, 12)
-        times.append(time.perf_counter() - t0)
+        fit.append(time.perf_counter() - t0)
     print(f"ProMP fit of 1,000 aligned demos (100 phases, 7 dofs, 12 basis): "
-          f"{statistics.median(times) * 1e3:.1f} ms median of 7  (target < 1 s)")
+          f"{statistics.median(fit) * 1e3:.1f} ms median of 7  (target < 1 s)")
+    print(f"load after: {' '.join(f'{x:.2f}' for x in load1)}")
+    if not all(same.values()):
+        sys.exit("engines disagree")
 
 
 if __name__ == "__main__":
