@@ -15,9 +15,10 @@ under /tmp (``--cache``) and reused. In ONE run, on the same files (page cache w
   ray               - the same with ``--engine ray`` (a local Ray with this machine's cores is
                       started and stopped inside the command), and with ``--ray-address`` of a
                       Ray started beforehand (in another process, stopped afterwards);
-  peak RSS          - ``ordirl ingest`` in a subprocess per engine, its whole process tree
-                      sampled every 50 ms (sum of RSS of the command and all its descendants:
-                      pool workers, or Ray's gcs/raylet/workers), and the command's own peak;
+  peak memory       - ``ordirl ingest`` in a subprocess per engine, its whole process tree
+                      sampled (the command's own RSS; the sums of RSS and of USS over the
+                      command and all its descendants: pool workers, or Ray's gcs, raylet,
+                      agents and workers);
   ProMP fit         - 1,000 aligned demos (target < 1 s).
 
 Results of the engines are compared: dataset.parquet frame-equal (same row order) and manifest
@@ -154,48 +155,58 @@ def ingest_in_process(logs: Path, labels: Path, campaign: Path, *args: str) -> f
 
 
 class TreeRss:
-    """Samples the memory of a process and all its descendants (psutil) every ``dt`` seconds:
-    peak of the command's RSS, of the sum of RSS over the tree (counts shared pages once per
-    process: an upper bound), and of the sum of PSS (shared pages split among their users; read
-    every 5th sample, it costs more)."""
+    """Samples the memory of a process and all its descendants (psutil): peak of the command's
+    RSS and of the sum of RSS over the tree (shared pages counted once per process: an upper
+    bound), every ``dt`` s; and, in a second thread as often as it can (reading smaps is slow),
+    peak of the sum of USS (pages private to each process: a lower bound; shared libraries and
+    forked pages not counted)."""
 
     def __init__(self, pid: int, dt: float = 0.05) -> None:
         import psutil
 
         self.root = psutil.Process(pid)
-        self.dt, self.peak_tree, self.peak_root, self.peak_pss = dt, 0, 0, 0
+        self.dt, self.peak_tree, self.peak_root, self.peak_uss = dt, 0, 0, 0
         self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, daemon=True)
-        self._thread.start()
+        self._threads = [threading.Thread(target=f, daemon=True) for f in (self._rss, self._uss)]
+        for t in self._threads:
+            t.start()
 
-    def _run(self) -> None:
+    def _procs(self) -> list:
         import psutil
 
-        k = 0
-        while not self._stop.is_set():
+        try:
+            return [self.root, *self.root.children(recursive=True)]
+        except psutil.Error:
+            return []
+
+    def _sum(self, procs: list, what: str) -> int:
+        import psutil
+
+        total = 0
+        for p in procs:
             try:
-                procs = [self.root, *self.root.children(recursive=True)]
+                value = getattr(p.memory_full_info() if what == "uss" else p.memory_info(),
+                                what)
             except psutil.Error:
-                return
-            total = pss = 0
-            for p in procs:
-                try:
-                    rss = p.memory_info().rss
-                    if k % 5 == 0:
-                        pss += p.memory_full_info().pss
-                except psutil.Error:
-                    continue
-                total += rss
-                if p.pid == self.root.pid:
-                    self.peak_root = max(self.peak_root, rss)
-            self.peak_tree = max(self.peak_tree, total)
-            self.peak_pss = max(self.peak_pss, pss)
-            k += 1
+                continue
+            total += value
+            if what == "rss" and p.pid == self.root.pid:
+                self.peak_root = max(self.peak_root, value)
+        return total
+
+    def _rss(self) -> None:
+        while not self._stop.is_set() and (procs := self._procs()):
+            self.peak_tree = max(self.peak_tree, self._sum(procs, "rss"))
             time.sleep(self.dt)
+
+    def _uss(self) -> None:
+        while not self._stop.is_set() and (procs := self._procs()):
+            self.peak_uss = max(self.peak_uss, self._sum(procs, "uss"))
 
     def stop(self) -> None:
         self._stop.set()
-        self._thread.join()
+        for t in self._threads:
+            t.join()
 
 
 def ingest_subprocess(logs: Path, labels: Path, campaign: Path, *args: str) -> dict:
@@ -213,7 +224,7 @@ def ingest_subprocess(logs: Path, labels: Path, campaign: Path, *args: str) -> d
     if proc.returncode != 0:
         sys.exit(f"ordirl ingest {' '.join(args)} failed: {err.strip()}")
     return {"wall": wall, "tree": sampler.peak_tree, "root": sampler.peak_root,
-            "pss": sampler.peak_pss}
+            "uss": sampler.peak_uss}
 
 
 def start_ray_cluster(cpus: int) -> tuple[subprocess.Popen, str]:
@@ -231,6 +242,42 @@ def start_ray_cluster(cpus: int) -> tuple[subprocess.Popen, str]:
     if not address:
         sys.exit("could not start a Ray cluster for --ray-address")
     return proc, address
+
+
+def cpu_breakdown(files: list[Path]) -> dict[str, float]:
+    """CPU ms per bag (this process, ``time.process_time``) of each step of the per-file work,
+    each step including the ones above it: where the time of a bag goes."""
+    from ordirl_batch.ingest.discover import discover_sources
+    from ordirl_batch.ingest.episode import EpisodeSpec, EpisodeTask, process_task
+    from ordirl_batch.io.mcap_chunks import scan_file
+    from ordirl_batch.io.mcap_decode import decode_topic
+    from ordirl_batch.io.mcap_reader import read_recording
+
+    spec = EpisodeSpec()
+    tasks = [EpisodeTask(s.episode_id, s) for s in discover_sources(files)]
+
+    def decode(f: Path) -> None:
+        scan = scan_file(f)
+        for block in scan.blocks.values():
+            decode_topic(f, block)
+
+    steps = {
+        "read + decompress (the ceiling's work)": lambda i: ceiling([files[i]]),
+        "+ CRC, record walk, messages as arrays (scan_file)": lambda i: scan_file(files[i]),
+        "+ JointState decode (decode_topic)": lambda i: decode(files[i]),
+        "+ topic choice, clock rule, names (read_recording)": lambda i: read_recording(
+            tasks[i].source.bag, spec.topics, spec.joints),
+        "+ checks, trim, resample, sha256 (process_task)": lambda i: process_task(tasks[i],
+                                                                                 spec),
+    }
+    out = {}
+    for name, fn in steps.items():
+        fn(0)
+        t0 = time.process_time()
+        for i in range(len(files)):
+            fn(i)
+        out[name] = (time.process_time() - t0) / len(files) * 1e3
+    return out
 
 
 def same_results(a: Path, b: Path) -> bool:
@@ -323,6 +370,10 @@ def main(argv: list[str] | None = None) -> None:
         print(f"ordirl ingest --engine {engine} as a process: wall {r['wall']:.2f} s; peak "
               f"memory (target < 1024 MiB): command RSS {r['root'] / 2**20:.0f} MiB, process "
               f"tree RSS sum {r['tree'] / 2**20:.0f} MiB, tree PSS sum {r['pss'] / 2**20:.0f} MiB")
+
+    print("\nCPU per bag, one process, first 200 bags (each line includes those above it):")
+    for name, ms in cpu_breakdown(files[:200]).items():
+        print(f"  {name}: {ms:.3f} ms")
 
     rng = np.random.default_rng(0)
     Y = rng.normal(size=(1000, 100, 7))
