@@ -369,7 +369,8 @@ def main(argv: list[str] | None = None) -> None:
     for engine, r in rss.items():
         print(f"ordirl ingest --engine {engine} as a process: wall {r['wall']:.2f} s; peak "
               f"memory (target < 1024 MiB): command RSS {r['root'] / 2**20:.0f} MiB, process "
-              f"tree RSS sum {r['tree'] / 2**20:.0f} MiB, tree PSS sum {r['pss'] / 2**20:.0f} MiB")
+              f"tree RSS sum {r['tree'] / 2**20:.0f} MiB (upper bound), USS sum "
+              f"{r['uss'] / 2**20:.0f} MiB (lower bound)")
 
     print("\nCPU per bag, one process, first 200 bags (each line includes those above it):")
     for name, ms in cpu_breakdown(files[:200]).items():
