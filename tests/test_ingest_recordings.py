@@ -300,3 +300,70 @@ def test_an_episode_reads_back_as_its_campaign_reads_it(make_bag, tmp_path):
     raw = read_as_campaign(source, m.layout)
     assert raw.channels == m.channels and raw.n_samples == 300
     np.testing.assert_array_equal(raw.positions, reps[1])
+
+
+def _bad_metadata(make_bag, tmp_path):
+    bag = make_bag("b", {"/joint_states": arm(1)}, folder=tmp_path / "bad")
+    (bag / "metadata.yaml").write_text("rosbag2_bagfile_information: [unclosed")
+    return [bag], f"{bag / 'metadata.yaml'}: not valid YAML"
+
+
+def _listed_file_missing(make_bag, tmp_path):
+    bag = make_bag("b", {"/joint_states": arm(1)}, folder=tmp_path / "bad", split_at_s=1.0)
+    (bag / "b_1.mcap").unlink()
+    return [bag], f"{bag / 'metadata.yaml'}: lists b_1.mcap, not in the folder"
+
+
+def _bag_and_file_one_id(make_bag, tmp_path):
+    from ordirl_batch.io.mcap_writer import write_episode
+
+    bag = make_bag("take", {"/joint_states": arm(1)}, folder=tmp_path / "bad")
+    t_ns, Y = motion(200)
+    loose = write_episode(tmp_path / "bad" / "take.mcap", t_ns, Y, ("j1", "j2", "j3"))
+    return [tmp_path / "bad"], ("two recordings with the same episode id 'take'", str(bag),
+                                str(loose))
+
+
+def _arms_apart(make_bag, tmp_path):
+    bag = make_bag("apart", {"/joint_states": arm(1), "/other/joint_states": arm(2, start_s=9.0)},
+                   folder=tmp_path / "bad")
+    return [bag, "--topic", "/joint_states", "--topic", "/other/joint_states"], \
+        f"{bag}: topics do not overlap in time"
+
+
+def _unnamed_length_changes(make_bag, tmp_path):
+    from mcap_ros2.writer import Writer as Ros2Writer
+
+    from ordirl_batch.io.msgdefs import JOINT_STATE_MSGDEF
+
+    (tmp_path / "bad").mkdir(exist_ok=True)
+    path = tmp_path / "bad" / "changing.mcap"
+    with open(path, "wb") as f, Ros2Writer(f) as w:
+        schema = w.register_msgdef("sensor_msgs/msg/JointState", JOINT_STATE_MSGDEF)
+        for i in range(100):
+            w.write_message("/joint_states", schema,
+                            {"header": {"stamp": {"sec": 1 + i}}, "name": [],
+                             "position": [0.01 * i] * (3 if i < 50 else 4)},
+                            log_time=(1 + i) * 10**9)
+    return [path], f"{path}: message 50 on '/joint_states': 4 positions, message 0 has 3"
+
+
+BAD = [_bad_metadata, _listed_file_missing, _bag_and_file_one_id, _unnamed_length_changes]
+
+
+@pytest.mark.parametrize("case", BAD, ids=[c.__name__.strip("_") for c in BAD])
+def test_bad_recordings_are_one_line_naming_the_file(case, make_bag, make_logs, tmp_path):
+    logs = make_logs(3)
+    camp = tmp_path / "camp"
+    assert run(logs, "--labels", logs / "labels.csv", "--campaign", camp).exit_code == 0
+    before = snapshot(camp)
+    args, needles = case(make_bag, tmp_path)
+    needles = (needles,) if isinstance(needles, str) else needles
+    expect_refused(run(*args, "--campaign", camp), camp, before, *needles)
+
+
+def test_arms_that_do_not_overlap_make_no_campaign(make_bag, tmp_path):
+    args, needle = _arms_apart(make_bag, tmp_path)
+    result = run(*args, "--campaign", tmp_path / "new")
+    assert result.exit_code == 2 and result.stderr.count("\n") == 1 and needle in result.stderr
+    assert not (tmp_path / "new").exists()

@@ -3,7 +3,9 @@
 Columns ``source,episode_id,start_s,end_s`` and optional ``tier,rater``. ``source`` names a
 recording given to ingest: its episode id (bag folder name or file stem), its file or folder name,
 or its path (relative to the table's folder, or absolute). ``start_s``/``end_s`` are seconds from
-the recording's first message on any topic (what ``ros2 bag info`` and Foxglove count from).
+the recording's start: ``metadata.yaml``'s ``starting_time`` for a bag (its first message on any
+topic, what ``ros2 bag info`` and Foxglove count from), the first message of the topics read for
+a loose file.
 Each row is one episode; a recording named by no row stays one episode, as without the table.
 """
 

@@ -9,7 +9,7 @@ updates its row; a changed recording (or segment) under a known id is an error.
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -48,11 +48,6 @@ from ordirl_batch.io.labels import (
 from ordirl_batch.promp import DEFAULT_N_PHASE
 
 DEFAULT_N_TIERS = 3
-
-
-def discover_files(paths: Iterable[str | Path]) -> list[Path]:
-    """The recordings named by ``paths`` (``.mcap`` files and bag folders), unique ids."""
-    return [src.path for src in discover_sources(paths)]
 
 
 def episode_tasks(sources: Sequence[Source], segments: str | Path | None,
