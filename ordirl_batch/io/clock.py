@@ -22,6 +22,7 @@ from ordirl_batch.errors import McapInputError
 
 MAX_OFFSET_SPREAD_S = 0.5  # stamps whose offset to log time varies more than this: log time
 SKEW_NOTE_S = 0.1  # a header clock this far from the log clock is reported
+ALIGN_NOTE_S = 0.1  # topics whose spans differ by more than this at the ends are reported
 
 
 def topic_times(topic: str, stamp_ns: np.ndarray, log_ns: np.ndarray) -> tuple[np.ndarray,
@@ -73,7 +74,7 @@ def align_topics(topics: Sequence[str], times: Sequence[np.ndarray],
     Returns:
         ``(t_ns (T,), Y (T, sum d_k), note)``: the samples of the topic with the most samples in
         the overlap of all spans, the other topics interpolated there; the note says how much
-        was dropped at the ends (None when nothing was).
+        was dropped at the ends (None when ``ALIGN_NOTE_S`` or less).
     """
     if len(times) == 1:
         return times[0], positions[0], None
@@ -99,7 +100,7 @@ def align_topics(topics: Sequence[str], times: Sequence[np.ndarray],
         cols.append(np.stack([np.interp(g, s, Y[:, j]) for j in range(Y.shape[1])], axis=1))
     dropped = max((int(t[-1]) - int(t[0])) - (end - start) for t in times) * 1e-9
     note = None
-    if dropped > 0:
+    if dropped > ALIGN_NOTE_S:
         note = (f"topics aligned on their overlap, {(end - start) * 1e-9:.3f} s, on the samples "
                 f"of {topics[ref]} ({dropped:.3f} s of the longest dropped at the ends)")
     return grid, np.concatenate(cols, axis=1), note
