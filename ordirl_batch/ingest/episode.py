@@ -170,7 +170,8 @@ def _window(task: EpisodeTask, t: np.ndarray, Y: np.ndarray,
         return t, Y
     start, end = task.window
     s = t + offset_s
-    if end > s[-1] + 1e-9 or start < 0:
+    slack = float(np.median(np.diff(s))) if s.shape[0] > 1 else 0.0  # one sample's rounding
+    if end > s[-1] + slack or start < 0:
         raise InputDataError(f"{task.origin}: episode {task.episode_id!r} [{start:g}, {end:g}] s "
                              f"lies outside the recording ({task.source.path}: 0 to "
                              f"{s[-1]:.3f} s)")
