@@ -271,6 +271,10 @@ def cpu_breakdown(files: list[Path]) -> dict[str, float]:
                                                                                  spec),
     }
     out = {}
+    t0 = time.process_time()
+    ros2_decode(files)
+    out["mcap-ros2-support read + decode (the baseline, for scale)"] = \
+        (time.process_time() - t0) / len(files) * 1e3
     for name, fn in steps.items():
         fn(0)
         t0 = time.process_time()
@@ -372,7 +376,7 @@ def main(argv: list[str] | None = None) -> None:
               f"tree RSS sum {r['tree'] / 2**20:.0f} MiB (upper bound), USS sum "
               f"{r['uss'] / 2**20:.0f} MiB (lower bound)")
 
-    print("\nCPU per bag, one process, first 200 bags (each line includes those above it):")
+    print("\nCPU per bag, one process, first 200 bags (each step includes the ones above it):")
     for name, ms in cpu_breakdown(files[:200]).items():
         print(f"  {name}: {ms:.3f} ms")
 
