@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: install demo test lint bench clean
+.PHONY: install demo test lint bench screenshots clean
 
 # torch is pinned to the CPU wheel (2.13.0) before anything else can pull a CUDA build.
 $(STAMP): pyproject.toml
@@ -23,6 +23,14 @@ demo: $(STAMP)
 
 test: $(STAMP)
 	$(BIN)/python -m pytest
+
+# The README's pictures (docs/images/): a fresh demo campaign's recording in the real Rerun viewer,
+# headless on a software Vulkan (apt-get install -y mesa-vulkan-drivers).
+screenshots: $(STAMP)
+	tmp=$$(mktemp -d) && trap 'rm -rf "$$tmp"' EXIT && \
+	$(BIN)/ordirl demo --campaign "$$tmp/campaign" && \
+	$(BIN)/python -m ordirl_batch.view.screenshots --recording "$$tmp/campaign/ordirl.rrd" \
+		--out docs/images
 
 lint: $(STAMP)
 	$(BIN)/ruff check .

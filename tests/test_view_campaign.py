@@ -64,7 +64,7 @@ def test_latent_points_grow_per_iteration_with_tiers_and_ids(recorded):
 
 
 def test_reward_slices_hold_the_saved_models_predictions(recorded):
-    report, rrd, model, m, df, _ = recorded
+    report, rrd, model, m, df, batches = recorded
     assert report.reward_slices == ("z0_z1", "z0_z2", "z1_z2")
     Z = np.asarray(model.Z)
     mean_Z, _ = model.reward.predict(Z)
@@ -90,9 +90,20 @@ def test_reward_slices_hold_the_saved_models_predictions(recorded):
         np.testing.assert_allclose(imgs["expected_tier"],
                                    model.reward.expected_tier(P).reshape(GRID, GRID), atol=1e-5)
         assert imgs["expected_tier"].min() >= 0 and imgs["expected_tier"].max() <= len(m.tiers) - 1
-        # The episodes drawn on the slice: every one, coloured by tier.
+        # The episodes drawn on the slice: every one, coloured by tier, proposals larger.
         pts = rrd[f"/reward/{name}/points"]
         assert pts.values("Points2D:class_ids")[0] == tier_index(df)
+        proposal = df["iteration"].to_numpy() > 0
+        np.testing.assert_allclose(pts.values("Points2D:radii")[0],
+                                   np.where(proposal, style.PROPOSAL_RADIUS, style.DEMO_RADIUS))
+        # Batch 2 (pending, proposed by the saved model): its manifest z on the slice, grey.
+        batch = rrd[f"/reward/{name}/proposals"]
+        z = np.array([e["z"] for e in sorted(batches[1]["proposals"], key=lambda e: e["index"])])
+        px = np.array(batch.values("Points2D:positions")[0])
+        # Pixel centres: column c at axis_x[c], so x = (z - x_0) / step + 1/2.
+        step = (ax[-1] - ax[0]) / (GRID - 1)
+        np.testing.assert_allclose(px[:, 0], (z[:, i] - ax[0]) / step + 0.5, rtol=1e-5)
+        assert batch.values("Points2D:class_ids")[0] == [len(m.tiers)] * N_PROPOSALS
 
 
 def test_proposals_scores_match_their_manifests(recorded):

@@ -120,3 +120,32 @@ def test_acquisition_surface_refused_when_it_would_disagree(bowl_model, batch):
     wrong_samples = proposals.acquisition_surface(batch, saved, crowd, (0, 1), 8)
     assert wrong_samples[0] is None
     assert proposals.acquisition_surface(batch, None, bowl_model.X, (0, 1), 8)[0] is None
+
+
+def test_fit_tabs_are_the_charts_that_have_bars(tmp_path):
+    """A fit without k-fold figures (the demo's) gets no empty k-fold chart: its accuracy tab is
+    the training accuracy."""
+    from ordirl_batch.view import diagnostics
+    from ordirl_batch.view.blueprint import Layout, build_blueprint
+
+    fits = [diagnostics.FitPoint(iteration=0, elbo=-3.0, train_accuracy=0.9,
+                                 lengthscales=(1.0, 2.0)),
+            diagnostics.FitPoint(iteration=1, elbo=-2.5, train_accuracy=0.95,
+                                 lengthscales=(1.1, 1.9))]
+    tier, iteration = np.array([0, 2, 1, -1]), np.array([0, 0, 1, 1])
+    charts = diagnostics.charts(tier, iteration, fits)
+    assert charts == ("mean_tier", "elbo", "train_accuracy", "lengthscale")
+    path = tmp_path / "fit.rrd"
+
+    def log(rec):
+        rec.send_blueprint(build_blueprint(Layout(channels=("j1",), latent_3d=False,
+                                                  fit_charts=charts)))
+        diagnostics.log_diagnostics(rec, tier, iteration, fits)
+
+    _record(path, log)
+    rrd = read_rrd(path)
+    drawn = {p.split("/")[2] for p in rrd.under("/fit") if p.count("/") >= 2} - {"summary"}
+    assert drawn == set(charts)
+    assert {"training accuracy per fit", "ELBO per fit", "mean tier per iteration"} <= \
+        set(rrd.view_names)
+    assert "k-fold accuracy per fit" not in rrd.view_names

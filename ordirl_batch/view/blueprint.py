@@ -34,6 +34,9 @@ class Layout:
         has_ee: end-effector paths are logged.
         robot_plays: the episode the robot model replays (``None``: no robot model).
         last_batch: the iteration of the last proposal batch (``None``: no batch yet).
+        latent_eye: the 3-D latent view's camera ``(position, look_target)`` (``None``: the
+            viewer's own).
+        fit_charts: the ``/fit/<name>`` bar charts logged (``diagnostics.charts``).
     """
 
     channels: tuple[str, ...]
@@ -44,9 +47,14 @@ class Layout:
     has_ee: bool = False
     robot_plays: str | None = None
     last_batch: int | None = None
+    latent_eye: tuple[tuple[float, ...], tuple[float, ...]] | None = None
+    fit_charts: tuple[str, ...] = ()
 
 
 TITLES = {"mean": "reward mean", "std": "reward std", "expected_tier": "expected tier"}
+FIT_TITLES = {"mean_tier": "mean tier per iteration", "kfold_accuracy": "k-fold accuracy per fit",
+              "train_accuracy": "training accuracy per fit", "elbo": "ELBO per fit",
+              "lengthscale": "lengthscales per fit (z0, z1, ...)"}
 _NO_LEGEND = rrb.PlotLegend(visible=False)  # one entry per episode would cover the plot
 
 
@@ -71,10 +79,15 @@ def _trajectories(layout: Layout) -> rrb.Container:
 
 
 def _latent(layout: Layout) -> rrb.Container:
-    view = rrb.Spatial3DView if layout.latent_3d else rrb.Spatial2DView
-    latent = view(origin="/", name="latent space: tier colour (red worst, green best), "
-                                   "large = proposal",
-                  contents=["/latent/**", "/proposals/points"])
+    name = "latent space: tier colour (red worst, green best), large = proposal"
+    contents = ["/latent/**", "/proposals/points"]
+    if layout.latent_3d:
+        eye = None if layout.latent_eye is None else rrb.EyeControls3D(
+            kind="Orbital", position=layout.latent_eye[0], look_target=layout.latent_eye[1],
+            eye_up=(0.0, 0.0, 1.0))
+        latent = rrb.Spatial3DView(origin="/", name=name, contents=contents, eye_controls=eye)
+    else:
+        latent = rrb.Spatial2DView(origin="/", name=name, contents=contents)
     batch = "" if layout.last_batch is None else f"batch {layout.last_batch} "
     tabs: list[rrb.View | rrb.Container] = [
         rrb.TextDocumentView(origin="/proposals/table", name=f"{batch}proposals")]
@@ -92,20 +105,19 @@ def _latent(layout: Layout) -> rrb.Container:
 
 
 def _reward(layout: Layout) -> rrb.Container:
-    fit = rrb.Tabs(
-        rrb.BarChartView(origin="/fit/mean_tier", name="mean tier per iteration"),
-        rrb.BarChartView(origin="/fit/kfold_accuracy", name="k-fold accuracy per fit"),
-        rrb.BarChartView(origin="/fit/elbo", name="ELBO per fit"),
-        rrb.BarChartView(origin="/fit/lengthscale", name="lengthscales per fit (z0, z1, ...)"),
-        rrb.TextDocumentView(origin="/fit/summary", name="fit summary"),
-        name="fit diagnostics")
+    charts = [c for c in FIT_TITLES if c in layout.fit_charts]
+    if "kfold_accuracy" in charts and "train_accuracy" in charts:  # one accuracy: held-out
+        charts.remove("train_accuracy")
+    fit = rrb.Tabs(*[rrb.BarChartView(origin=f"/fit/{c}", name=FIT_TITLES[c]) for c in charts],
+                   rrb.TextDocumentView(origin="/fit/summary", name="fit summary"),
+                   name="fit diagnostics")
     if not layout.reward_slices:
         return rrb.Vertical(fit, name="reward")
     tabs = []
     for q in QUANTITIES:
         views: list[rrb.View] = [
             rrb.Spatial2DView(origin=f"/reward/{s}", name=f"{TITLES[q]} {_pretty(s)}",
-                              contents=[f"$origin/{q}", "$origin/points"])
+                              contents=[f"$origin/{q}", "$origin/points", "$origin/proposals"])
             for s in layout.reward_slices]
         if len(views) > 1:  # a 2 x 2 grid: the slices and the reward summary
             views.append(rrb.TextDocumentView(origin="/reward/summary", name="reward summary"))

@@ -61,6 +61,17 @@ def _bars(rec: rr.RecordingStream, path: str, points: Sequence[tuple[int, float]
                               color=color), static=True)
 
 
+FIGURES = ("elbo", "kfold_accuracy", "kfold_log_likelihood", "train_accuracy", "outputscale")
+
+
+def charts(tier: np.ndarray, iteration: np.ndarray, fits: Sequence[FitPoint]) -> tuple[str, ...]:
+    """The ``/fit/<name>`` charts :func:`log_diagnostics` draws for these inputs (the ones with
+    at least one value): ``mean_tier``, the :data:`FIGURES` recorded, ``lengthscale``."""
+    out = ["mean_tier"] if mean_tier_per_iteration(tier, iteration) else []
+    out += [name for name in FIGURES if any(getattr(f, name) is not None for f in fits)]
+    return tuple(out + (["lengthscale"] if any(f.lengthscales for f in fits) else []))
+
+
 def _fmt(v: float | None) -> str:
     return "-" if v is None else f"{v:.4g}"
 

@@ -62,5 +62,6 @@ def log_latent(rec: rr.RecordingStream, Z: np.ndarray, ids: Sequence[str], tier:
         rec.set_time("phase", sequence=0)
         m = iteration <= k
         rec.log(f"{ROOT}/episodes", archetype(P[m], colors=colors[m], class_ids=classes[m],
-                                              labels=list(labels[m]), radii=radii[m]))
+                                              labels=list(labels[m]), radii=radii[m],
+                                              show_labels=False))
     rec.reset_time()

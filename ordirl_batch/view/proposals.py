@@ -133,7 +133,8 @@ def log_proposals(rec: rr.RecordingStream, batches: Sequence[ProposalBatch], tie
         radii = np.full(len(b), style.PROPOSAL_RADIUS, dtype=np.float32)
         rec.log(f"{ROOT}/points", archetype(P, colors=style.tier_colors(tier[keep], n_tiers),
                                             class_ids=style.class_ids(tier[keep], n_tiers),
-                                            labels=[b.ids[k] for k in keep], radii=radii[keep]))
+                                            labels=[b.ids[k] for k in keep], radii=radii[keep],
+                                            show_labels=False))
         rec.log(f"{ROOT}/scores", rr.AnyValues(episode_id=list(b.ids), mu=b.mu, sigma=b.sigma,
                                                kappa=b.kappa, ucb=b.ucb,
                                                believed_tier=b.believed_tier,
@@ -149,5 +150,6 @@ def log_proposals(rec: rr.RecordingStream, batches: Sequence[ProposalBatch], tie
                           (0.0, float(surf.kappa.max())), static=False)
             rec.log(f"{base}/points", rr.Points2D(
                 surf.slice.to_pixels(b.z), colors=style.tier_colors(tier, n_tiers),
-                class_ids=style.class_ids(tier, n_tiers), labels=list(b.ids), radii=radii))
+                class_ids=style.class_ids(tier, n_tiers), labels=list(b.ids), radii=radii,
+                show_labels=False))
     rec.reset_time()

@@ -194,6 +194,24 @@ def _best_episode(trajs: list[Trajectory], rows: np.ndarray, iteration: np.ndarr
     return None
 
 
+def _latent_eye(model, batches, dims: tuple[int, ...]) -> tuple[tuple[float, ...], ...] | None:
+    """Where the 3-D latent view's camera starts: ``(position, look_target)``, looking at the
+    centre of the saved model's points and the batches' from far enough to see them all."""
+    if len(dims) != 3:
+        return None
+    pts = [np.asarray(b.z)[:, list(dims)] for b in batches
+           if model is not None and b.model_hash == model.model_hash]
+    if model is not None:
+        pts.append(np.asarray(model.Z, dtype=np.float64)[:, list(dims)])
+    if not pts:
+        return None
+    P = np.vstack(pts)
+    lo, hi = P.min(axis=0), P.max(axis=0)
+    centre, size = (lo + hi) / 2, max(float(np.linalg.norm(hi - lo)), 1e-6)
+    direction = np.array([1.0, -1.4, 0.9]) / np.linalg.norm([1.0, -1.4, 0.9])
+    return tuple(float(v) for v in centre + 0.8 * size * direction), tuple(map(float, centre))
+
+
 def _recording_id(data: ViewData) -> str:
     """Same campaign state, same recording id (the viewer then replaces, not duplicates, it)."""
     h = data.model.model_hash if data.model is not None else ""
@@ -264,12 +282,15 @@ def build_recording(campaign_dir: str | Path, out_path: str | Path | None = None
         has_kappa = data.batches[-1].fixed_kappa is None
     report.notes += [f"batch {k}: acquisition surface not drawn ({note})"
                      for k, (surf, note) in surfaces.items() if surf is None]
+    fits = _fit_points([*proposing.values(), model])
     layout = Layout(channels=tuple(m.channels), latent_3d=len(dims) == 3,
                     reward_slices=layout_slices, acquisition_slices=acq_slices,
                     has_kappa=has_kappa, has_ee=chain is not None or bool(poses)
                     or report.ee_source == "pose channels",
                     robot_plays=None if chain is None or best is None else best.episode_id,
-                    last_batch=data.batches[-1].iteration if data.batches else None)
+                    last_batch=data.batches[-1].iteration if data.batches else None,
+                    latent_eye=_latent_eye(model, data.batches, dims),
+                    fit_charts=diagnostics.charts(ep.tier, ep.iteration, fits))
     tier_of = {i: int(t) for i, t in zip(ep.ids, ep.tier, strict=True) if t >= 0}
 
     def _write(tmp: Path) -> None:
@@ -284,15 +305,19 @@ def build_recording(campaign_dir: str | Path, out_path: str | Path | None = None
             if model is not None:
                 latent.log_latent(rec, model.Z, m_ids, m_tier, m_it, tiers, dims,
                                   mean=mean_at_Z, last_iteration=data.last_iteration)
-                reward.log_reward(rec, values, model.Z, m_ids, m_tier, tiers, m_ids[anchor])
+                reward.log_reward(rec, values, model.Z, m_ids, m_tier, tiers, m_ids[anchor],
+                                  iteration=m_it)
+                last = data.batches[-1] if data.batches else None
+                if last is not None and last.model_hash == model.model_hash:
+                    reward.log_batch(rec, values, last.z, last.ids,
+                                     np.asarray([tier_of.get(i, -1) for i in last.ids]), len(tiers))
             if data.batches:
                 saved_z = ({} if model is None else
                            dict(zip(m_ids, np.asarray(model.Z, dtype=np.float64), strict=True)))
                 proposals.log_proposals(rec, data.batches, tiers, dims, tier_of, surfaces,
                                         saved_hash=None if model is None else model.model_hash,
                                         saved_z=saved_z)
-            diagnostics.log_diagnostics(rec, ep.tier, ep.iteration,
-                                        _fit_points([*proposing.values(), model]))
+            diagnostics.log_diagnostics(rec, ep.tier, ep.iteration, fits)
             rec.flush()
         finally:
             rec.disconnect()

@@ -9,7 +9,10 @@ coordinates. Nothing is refitted: the values are ``model.reward.predict`` and ``
 Entities (static), per slice ``<s>`` (e.g. ``z0_z1``):
     ``/reward/<s>``: ``AnyValues`` with the grid's axes and the anchor point.
     ``/reward/<s>/mean``, ``/std``, ``/expected_tier``: ``DepthImage`` (float32, ``(H, W)``).
-    ``/reward/<s>/points``: ``Points2D`` of the episodes projected onto the slice.
+    ``/reward/<s>/points``: ``Points2D`` of the episodes projected onto the slice (proposals
+    larger, as in ``/latent``).
+    ``/reward/<s>/proposals``: ``Points2D`` of the last batch, when it is in the saved model's
+    latent space (proposed by it), larger.
     ``/reward/summary``: a ``TextDocument``.
 """
 
@@ -76,23 +79,39 @@ def log_image(rec: rr.RecordingStream, path: str, image: np.ndarray, colormap: s
 
 def log_points_on(rec: rr.RecordingStream, path: str, s: Slice, Z: np.ndarray,
                   ids: Sequence[str], tier: np.ndarray, n_tiers: int,
-                  radius: float = style.DEMO_RADIUS) -> None:
-    """Latent points ``Z (m, q)`` drawn in the pixel coordinates of slice ``s`` (static)."""
+                  radius: float | np.ndarray = style.DEMO_RADIUS) -> None:
+    """Latent points ``Z (m, q)`` drawn in the pixel coordinates of slice ``s`` (static);
+    ``radius`` one for all or ``(m,)``."""
+    radii = np.broadcast_to(np.asarray(radius, dtype=np.float32), (len(ids),))
     rec.log(path, rr.Points2D(s.to_pixels(Z), colors=style.tier_colors(tier, n_tiers),
                               class_ids=style.class_ids(tier, n_tiers), labels=list(ids),
-                              radii=np.full(len(ids), radius, dtype=np.float32)), static=True)
+                              radii=radii,
+                              show_labels=False), static=True)
+
+
+def log_batch(rec: rr.RecordingStream, values: Sequence[SliceValues], z: np.ndarray,
+              ids: Sequence[str], tier: np.ndarray, n_tiers: int) -> None:
+    """A proposal batch's points ``z (P, q)`` (in the saved model's latent space) on every slice,
+    larger than the episodes': ``/reward/<s>/proposals`` (static)."""
+    for v in values:
+        log_points_on(rec, f"{ROOT}/{v.slice.name}/proposals", v.slice, z, ids, tier, n_tiers,
+                      radius=style.PROPOSAL_RADIUS)
 
 
 def log_reward(rec: rr.RecordingStream, values: Sequence[SliceValues], Z: np.ndarray,
-               ids: Sequence[str], tier: np.ndarray, tiers: Sequence[str], anchor_id: str) -> None:
+               ids: Sequence[str], tier: np.ndarray, tiers: Sequence[str], anchor_id: str,
+               iteration: np.ndarray | None = None) -> None:
     """Log the ``/reward`` subtree.
 
     Args:
         values: the evaluated slices (:func:`evaluate`).
-        Z, ids, tier: all episodes' latent points ``(N, q)``, ids and tier index ``(N,)``.
+        Z, ids, tier: all episodes' latent points ``(N, q)``, ids and tier index ``(N,)``;
+        iteration: ``(N,)`` (proposals, ``> 0``, are drawn larger; ``None``: all alike).
         tiers: tier names; anchor_id: the episode the slices pass through.
     """
     n_tiers = len(tiers)
+    radii = (np.full(len(ids), style.DEMO_RADIUS, dtype=np.float32) if iteration is None else
+             np.where(np.asarray(iteration) > 0, style.PROPOSAL_RADIUS, style.DEMO_RADIUS))
     rec.log(ROOT, style.tier_annotation(tiers), static=True)
     lines = ["# Reward model over the latent space", "",
              f"Slices through episode **{anchor_id}** (the highest predicted mean).", "",
@@ -106,7 +125,7 @@ def log_reward(rec: rr.RecordingStream, values: Sequence[SliceValues], Z: np.nda
         log_image(rec, f"{base}/std", v.std, COLORMAPS["std"])
         log_image(rec, f"{base}/expected_tier", v.expected_tier, COLORMAPS["expected_tier"],
                   (0.0, float(n_tiers - 1)))
-        log_points_on(rec, f"{base}/points", s, Z, ids, tier, n_tiers)
+        log_points_on(rec, f"{base}/points", s, Z, ids, tier, n_tiers, radius=radii)
         y_range = (f"z{s.j} {s.axis_y[0]:.3g} .. {s.axis_y[-1]:.3g}" if s.j >= 0 else "-")
         lines.append(f"| {s.name} | z{s.i} {s.axis_x[0]:.3g} .. {s.axis_x[-1]:.3g} | {y_range} "
                      f"| {v.mean.min():.3g} .. {v.mean.max():.3g} "

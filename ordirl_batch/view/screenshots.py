@@ -73,6 +73,16 @@ def png_to_array(png: bytes) -> np.ndarray:
     return np.asarray(Image.open(io.BytesIO(png)).convert("RGB"))
 
 
+def save_png(picture: np.ndarray, path: str | Path) -> Path:
+    """Write a picture ``(H, W, 3)`` uint8 as a PNG (the folder is made)."""
+    from PIL import Image
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    Image.fromarray(picture).save(path, optimize=True)
+    return path
+
+
 @dataclass(frozen=True)
 class ViewInfo:
     """One view of the blueprint on screen: its id, class (``2D``, ``TimeSeries``...) and title."""
@@ -186,6 +196,28 @@ class HeadlessViewer:
         walk("/container/" + bp["/viewport"]["ViewportBlueprint"]["root_container"])
         return out
 
+    def select_tab(self, group: str, tab: str) -> None:
+        """Show tab ``tab`` of the tab group titled ``group`` (as a user clicking it would)."""
+        bp = self.client.get_blueprint()
+        tree = bp.blueprint
+
+        def title(key: str) -> str | None:
+            node = tree.get(key, {})
+            return (node.get("ContainerBlueprint") or node.get("ViewBlueprint") or {}).get(
+                "display_name")
+
+        for node in tree.values():
+            c = node.get("ContainerBlueprint")
+            if c and c.get("container_kind") == "Tabs" and c.get("display_name") == group:
+                contents = c["contents"] if isinstance(c["contents"], list) else [c["contents"]]
+                keys = [k for k in contents if title(k) == tab]
+                if not keys:
+                    raise ViewerError(f"no tab {tab!r} in the tab group {group!r}")
+                c["active_tab"] = keys[0]
+                self.client.set_blueprint(tree, store_id=bp.store_id)
+                return
+        raise ViewerError(f"no tab group {group!r} in the blueprint")
+
     def view_pictures(self) -> dict[str, np.ndarray]:
         """Title -> picture of every view on screen (:meth:`shown_views`)."""
         return {v.name: self.picture(v.view_id) for v in self.shown_views()}
@@ -207,3 +239,81 @@ class HeadlessViewer:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+# --- the README's pictures (`make screenshots`) -------------------------------------------------
+
+def _captioned(pictures: list[np.ndarray], captions: list[str]) -> np.ndarray:
+    """Pictures side by side (same height), each with a caption above it."""
+    from PIL import Image, ImageDraw, ImageFont
+
+    h = max(p.shape[0] for p in pictures)
+    band = 44
+    out = Image.new("RGB", (sum(p.shape[1] for p in pictures) + 8 * (len(pictures) - 1),
+                            h + band), (13, 16, 17))
+    draw, font = ImageDraw.Draw(out), ImageFont.load_default(size=24)
+    x = 0
+    for p, c in zip(pictures, captions, strict=True):
+        out.paste(Image.fromarray(p), (x, band))
+        draw.text((x + 10, 8), c, fill=(230, 230, 230), font=font)
+        x += p.shape[1] + 8
+    return np.asarray(out)
+
+
+def readme_pictures(rrd: str | Path, out: str | Path) -> list[Path]:
+    """Write the README's pictures of ``rrd`` (the demo campaign's recording) into ``out``.
+
+    ``overview.png``: the default blueprint as it opens, the robot 60 % through its replay.
+    ``other_tabs.png``: the same window with the other tabs a user clicks first (expected tier,
+    the last batch's acquisition surface, k-fold accuracy), the robot at the end of the movement.
+    ``latent_by_iteration.png``: the latent view at the first, middle and last iteration.
+    """
+    out = Path(out)
+    with HeadlessViewer() as v:
+        v.open(rrd)
+        v.set_time("phase", 60)
+        written = [save_png(v.picture(), out / "overview.png")]
+        views = {x.name: x for x in v.views()}
+        latent = next(x for n, x in views.items() if n.startswith("latent space"))
+        its = next(t for t in v.client.get_state().recordings[0].timelines
+                   if t.name == "iteration")
+        steps = sorted({its.start, (its.start + its.end) // 2, its.end})
+        pics = []
+        for k in steps:
+            v.set_time("iteration", k)
+            pics.append(v.picture(latent.view_id))
+        captions = [f"iteration {k}" + (" (demonstrations)" if k == 0 else "") for k in steps]
+        written.append(save_png(_captioned(pics, captions), out / "latent_by_iteration.png"))
+        ucb = sorted(n.rsplit(", ", 1)[1] for n in views if n.startswith("UCB of"))
+        accuracy = [n for n in views if n.endswith("accuracy per fit")]
+        for group, tab in [("reward", "expected tier"),
+                           *([("fit diagnostics", accuracy[0])] if accuracy else []),
+                           *([("proposals", f"acquisition {ucb[0]}")] if ucb else [])]:
+            v.select_tab(group, tab)
+        v.set_time("phase", 100)
+        written.append(save_png(v.picture(), out / "other_tabs.png"))
+    return written
+
+
+def main(argv: list[str] | None = None) -> int:
+    import argparse
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--recording", required=True, type=Path, help="the .rrd to picture")
+    ap.add_argument("--out", required=True, type=Path, help="folder of the pictures")
+    args = ap.parse_args(argv)
+    reason = vulkan_missing()
+    if reason is not None:
+        sys.stderr.write(f"error: {reason}\n")
+        return 2
+    try:
+        for path in readme_pictures(args.recording, args.out):
+            print(f"wrote {path}")
+    except ViewerError as e:
+        sys.stderr.write(f"error: {e}\n")
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
