@@ -16,7 +16,9 @@ from ordirl_batch.view import screenshots
 from ordirl_batch.view.screenshots import (
     VULKAN_PACKAGE,
     HeadlessViewer,
+    ViewerError,
     save_png,
+    vulkan_hint,
     vulkan_missing,
 )
 from tests.fixtures.view import GRID, read_rrd
@@ -50,7 +52,13 @@ def shots(full_campaign: Path, tmp_path_factory: pytest.TempPathFactory):
     folder = tmp_path_factory.mktemp("view_shots")  # the pictures stay there to look at
     rrd = folder / "shots.rrd"
     build_recording(full_campaign, rrd, grid_size=GRID)
-    with HeadlessViewer() as viewer:
+    try:
+        viewer = HeadlessViewer()
+    except ViewerError as e:  # a driver is installed but gives no adapter
+        if e.no_adapter:
+            pytest.skip(vulkan_hint())
+        raise
+    with viewer:
         viewer.open(rrd)
         viewer.set_time("phase", PHASE)
         whole = viewer.picture()
@@ -111,3 +119,13 @@ def test_no_vulkan_adapter_is_one_line_naming_the_package(monkeypatch):
     monkeypatch.setattr(screenshots.ctypes.util, "find_library", lambda name: None)
     reason = vulkan_missing()
     assert reason is not None and "\n" not in reason and VULKAN_PACKAGE in reason
+
+
+def test_a_viewer_without_an_adapter_is_a_viewer_error_that_says_so(monkeypatch):
+    """What the fixture turns into the skip line: the viewer's own panic, read from its log."""
+    if vulkan_missing() is not None:
+        pytest.skip(vulkan_missing())
+    monkeypatch.setenv("VK_ICD_FILENAMES", "/nonexistent/icd.json")  # no driver at all
+    with pytest.raises(ViewerError) as err:
+        HeadlessViewer(size=(320, 200), timeout=30)
+    assert err.value.no_adapter and "\n" not in str(err.value)

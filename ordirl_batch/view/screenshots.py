@@ -36,6 +36,16 @@ _ICD_DIRS = ("/usr/share/vulkan/icd.d", "/etc/vulkan/icd.d", "/usr/local/share/v
 class ViewerError(RuntimeError):
     """The headless viewer could not be started or did not load the recording in time."""
 
+    @property
+    def no_adapter(self) -> bool:
+        """The viewer found no graphics adapter (no Vulkan driver that works here)."""
+        return "No graphics adapter" in str(self)
+
+
+def vulkan_hint() -> str:
+    """The one line said where no Vulkan adapter can be had."""
+    return f"no Vulkan adapter: install {VULKAN_PACKAGE} (apt-get install -y {VULKAN_PACKAGE})"
+
 
 def vulkan_missing() -> str | None:
     """Why no Vulkan adapter can be had here (one line), or ``None`` when one can.
@@ -43,7 +53,7 @@ def vulkan_missing() -> str | None:
     An adapter needs the Vulkan loader (``libvulkan.so.1``) and at least one installable client
     driver manifest (``icd.d/*.json``; ``mesa-vulkan-drivers`` installs lavapipe's).
     """
-    hint = f"no Vulkan adapter: install {VULKAN_PACKAGE} (apt-get install -y {VULKAN_PACKAGE})"
+    hint = vulkan_hint()
     if ctypes.util.find_library("vulkan") is None:
         return hint
     icds = [p for d in _ICD_DIRS if Path(d).is_dir() for p in Path(d).glob("*.json")]
@@ -101,11 +111,10 @@ class HeadlessViewer:
                                                 delete=False)
         self.port = _free_port()
         cmd = [_rerun_exe(), "--headless", "--renderer", "vulkan", "--window-size",
-               f"{size[0]}x{size[1]}", "--port", str(self.port), "--hide-welcome-screen"]
-        env = dict(os.environ, RERUN_ANALYTICS="0" if "RERUN_ANALYTICS" not in os.environ
-                   else os.environ["RERUN_ANALYTICS"])
+               f"{size[0]}x{size[1]}", "--bind", "127.0.0.1", "--port", str(self.port),
+               "--hide-welcome-screen"]
         self._proc = subprocess.Popen(cmd, stdout=self._log, stderr=subprocess.STDOUT,
-                                      stdin=subprocess.DEVNULL, env=env, start_new_session=True)
+                                      stdin=subprocess.DEVNULL, start_new_session=True)
         try:
             self.client = self._connect()
         except BaseException:
@@ -113,9 +122,12 @@ class HeadlessViewer:
             raise
 
     def _fail(self, what: str) -> ViewerError:
+        """A :class:`ViewerError` saying ``what`` and why: the viewer's panic line if any, else
+        the last lines of its log."""
         self._log.flush()
-        tail = Path(self._log.name).read_text(errors="replace").strip().splitlines()[-3:]
-        return ViewerError(f"{what}: {' | '.join(tail) or 'no output'}")
+        lines = Path(self._log.name).read_text(errors="replace").strip().splitlines()
+        panic = [ln.strip() for ln in lines if "panicked" in ln]
+        return ViewerError(f"{what}: {' | '.join(panic[-1:] or lines[-3:]) or 'no output'}")
 
     def _connect(self):
         from rerun.experimental import ViewerClient
@@ -310,7 +322,7 @@ def main(argv: list[str] | None = None) -> int:
         for path in readme_pictures(args.recording, args.out):
             print(f"wrote {path}")
     except ViewerError as e:
-        sys.stderr.write(f"error: {e}\n")
+        sys.stderr.write(f"error: {vulkan_hint() if e.no_adapter else e}\n")
         return 2
     return 0
 
