@@ -90,6 +90,10 @@ def test_no_model_means_no_latent_or_reward_but_a_note(ingested_campaign, record
     m, df = _dataset(ingested_campaign)
     x, y = bar_chart(rrd["/fit/mean_tier"])
     assert x == [0] and y == pytest.approx([np.mean(tier_index(df))])
+    # No empty view: no latent column, no proposals tabs, no reward tabs, no fit figures.
+    assert not any(n.startswith(("latent space", "batch", "UCB", "reward", "ELBO"))
+                   for n in rrd.view_names)
+    assert {"mean tier per iteration", "fit summary"} <= set(rrd.view_names)
 
 
 def test_default_path_and_same_campaign_same_recording_id(ingested_campaign, copy_campaign):

@@ -4,11 +4,12 @@ Three columns, each a large view over a tab group: on the left what the robot di
 replaying the best episode among every end-effector path, over the joint angles, one tab per
 channel); in the middle the latent space (episodes and the last batch) over the proposals (table
 and acquisition surface); on the right the reward model (mean, std and expected tier, one tab
-each, every slice in it) over the fit diagnostics. The side panels start collapsed so the views
-get the window. Every view shows data on the default ``phase`` timeline: the latent points,
-proposals and reward show the campaign's latest state there and the fit diagnostics are static
-bar charts over the iterations; the ``iteration`` timeline (0: the demonstrations) replays how
-the campaign grew.
+each, every slice in it) over the fit diagnostics. A part with nothing to show is left out (no
+latent column before the first fit or batch, no proposals tabs before the first batch). The side
+panels start collapsed so the views get the window. Every view shows data on the default
+``phase`` timeline: the latent points, proposals and reward show the campaign's latest state
+there and the fit diagnostics are static bar charts over the iterations; the ``iteration``
+timeline (0: the demonstrations) replays how the campaign grew.
 """
 
 from __future__ import annotations
@@ -37,6 +38,7 @@ class Layout:
         latent_eye: the 3-D latent view's camera ``(position, look_target)`` (``None``: the
             viewer's own).
         fit_charts: the ``/fit/<name>`` bar charts logged (``diagnostics.charts``).
+        has_latent: latent points are logged (a saved model, or a batch's own points).
     """
 
     channels: tuple[str, ...]
@@ -49,6 +51,7 @@ class Layout:
     last_batch: int | None = None
     latent_eye: tuple[tuple[float, ...], tuple[float, ...]] | None = None
     fit_charts: tuple[str, ...] = ()
+    has_latent: bool = True
 
 
 TITLES = {"mean": "reward mean", "std": "reward std", "expected_tier": "expected tier"}
@@ -78,7 +81,7 @@ def _trajectories(layout: Layout) -> rrb.Container:
     return rrb.Vertical(space, series, row_shares=[3, 2], name="trajectories")
 
 
-def _latent(layout: Layout) -> rrb.Container:
+def _latent(layout: Layout) -> rrb.Container | rrb.View:
     name = "latent space: tier colour (red worst, green best), large = proposal"
     contents = ["/latent/**", "/proposals/points"]
     if layout.latent_3d:
@@ -88,7 +91,9 @@ def _latent(layout: Layout) -> rrb.Container:
         latent = rrb.Spatial3DView(origin="/", name=name, contents=contents, eye_controls=eye)
     else:
         latent = rrb.Spatial2DView(origin="/", name=name, contents=contents)
-    batch = "" if layout.last_batch is None else f"batch {layout.last_batch} "
+    if layout.last_batch is None:
+        return latent
+    batch = f"batch {layout.last_batch} "
     tabs: list[rrb.View | rrb.Container] = [
         rrb.TextDocumentView(origin="/proposals/table", name=f"{batch}proposals")]
     for s in layout.acquisition_slices:
@@ -129,9 +134,10 @@ def _reward(layout: Layout) -> rrb.Container:
 
 def build_blueprint(layout: Layout) -> rrb.Blueprint:
     """The default blueprint for a recording holding what ``layout`` says."""
+    columns = [_trajectories(layout), *([_latent(layout)] if layout.has_latent else []),
+               _reward(layout)]
     return rrb.Blueprint(
-        rrb.Horizontal(_trajectories(layout), _latent(layout), _reward(layout),
-                       column_shares=[1, 1, 1]),
+        rrb.Horizontal(*columns, column_shares=[1] * len(columns)),
         rrb.BlueprintPanel(state="collapsed"),
         rrb.SelectionPanel(state="collapsed"),
         # `phase` plays the robot's movement; `iteration` replays the campaign from iteration 0.

@@ -290,7 +290,8 @@ def build_recording(campaign_dir: str | Path, out_path: str | Path | None = None
                     robot_plays=None if chain is None or best is None else best.episode_id,
                     last_batch=data.batches[-1].iteration if data.batches else None,
                     latent_eye=_latent_eye(model, data.batches, dims),
-                    fit_charts=diagnostics.charts(ep.tier, ep.iteration, fits))
+                    fit_charts=diagnostics.charts(ep.tier, ep.iteration, fits),
+                    has_latent=model is not None or bool(data.batches))
     tier_of = {i: int(t) for i, t in zip(ep.ids, ep.tier, strict=True) if t >= 0}
 
     def _write(tmp: Path) -> None:
