@@ -91,6 +91,20 @@ def test_workers_die_with_their_parent(tmp_path):
 
 
 # --- Ray ---------------------------------------------------------------------------------------
+def test_an_unreachable_ray_address_is_one_line_not_a_hang(make_logs, tmp_path):
+    """Ray itself retries a wrong host:port for ever; the engine checks it first (before this
+    module's Ray is started: the address is only used when no Ray runs in the process)."""
+    ray = pytest.importorskip("ray")
+    assert not ray.is_initialized()
+    logs = make_logs(n=2)
+    t0 = time.monotonic()
+    with pytest.raises(InputDataError, match=r"^cannot reach the Ray cluster at '127.0.0.1:1' "
+                                             r"\(ConnectionRefusedError"):
+        ingest([logs], None, tmp_path / "c", IngestConfig(engine="ray", ray_address="127.0.0.1:1",
+                                                          progress=False))
+    assert time.monotonic() - t0 < 30 and not (tmp_path / "c").exists()
+
+
 @pytest.fixture(scope="module")
 def local_ray():
     """One local Ray (2 CPUs) for the module: the engine uses it and leaves it running."""

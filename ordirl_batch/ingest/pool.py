@@ -116,6 +116,27 @@ def _local(fn, files: Sequence[Path], spec, workers: int) -> Iterator[tuple[int,
 
 
 # --- ray -----------------------------------------------------------------------------------
+RAY_CONNECT_TIMEOUT_S = 10.0
+
+
+def _check_reachable(address: str) -> None:
+    """One line instead of Ray retrying a wrong ``host:port`` for ever (``auto`` and
+    ``local`` are Ray's own to resolve)."""
+    import socket
+
+    hostport = address.removeprefix("ray://")
+    if address in ("auto", "local") or ":" not in hostport:
+        return
+    host, _, port = hostport.rpartition(":")
+    try:
+        with socket.create_connection((host.strip("[]"), int(port)),
+                                      timeout=RAY_CONNECT_TIMEOUT_S):
+            pass
+    except (OSError, ValueError) as e:
+        raise InputDataError(f"cannot reach the Ray cluster at {address!r} "
+                             f"({type(e).__name__}: {e})") from None
+
+
 def _ray(fn, files: Sequence[Path], spec,
          address: str | None) -> Iterator[tuple[int, list, object]]:
     try:
@@ -124,6 +145,8 @@ def _ray(fn, files: Sequence[Path], spec,
         raise InputDataError("--engine ray needs Ray: pip install 'ordirl-batch[ray]'") from None
     started = False
     if not ray.is_initialized():
+        if address:
+            _check_reachable(address)
         kwargs = dict(logging_level=logging.ERROR, log_to_driver=False)
         try:
             if address:
