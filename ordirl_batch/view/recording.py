@@ -63,8 +63,9 @@ def _robot_chain(data: ViewData, urdf: str | Path | None) -> tuple[UrdfChain | N
 
 def _pending_trajectories(data: ViewData, n_steps: int,
                           report: RecordingReport) -> list[Trajectory]:
-    """Proposals not in the dataset yet, read from their MCAP files."""
-    from ordirl_batch.io.mcap_reader import read_episode
+    """Proposals not in the dataset yet, read from their MCAP files (every topic of the
+    campaign's channel layout: one per arm on a bimanual rig)."""
+    from ordirl_batch.io.mcap_reader import read_as_campaign
 
     known, out = set(data.episodes.ids), []
     channels = list(data.manifest.channels)
@@ -73,7 +74,7 @@ def _pending_trajectories(data: ViewData, n_steps: int,
             if pid in known:
                 continue
             try:
-                raw = read_episode(path, topic=data.manifest.topic)
+                raw = read_as_campaign(path, data.manifest.layout)
                 cols = [raw.channels.index(c) for c in channels]
             except (OrdirlError, ValueError) as e:
                 report.notes.append(f"proposal {pid} not drawn: {e}")
