@@ -104,6 +104,9 @@ def test_empty_folder_and_bad_metadata(tmp_path, make_bag):
     meta.write_text(text.replace("storage_identifier: mcap", "storage_identifier: sqlite3"))
     with pytest.raises(McapInputError, match="storage 'sqlite3' is not read"):
         discover_sources([bag])
+    meta.write_text(text.replace("compression_mode: ''", "compression_mode: file"))
+    with pytest.raises(McapInputError, match="compression_mode file"):
+        discover_sources([bag])
     meta.write_text("rosbag2_bagfile_information: [unclosed")
     with pytest.raises(McapInputError, match="metadata.yaml: not valid YAML"):
         discover_sources([bag])

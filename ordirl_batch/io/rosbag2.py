@@ -72,6 +72,10 @@ def read_bag_info(folder: str | Path) -> BagInfo:
         raise McapInputError(f"rosbag2 storage {storage!r} is not read, only {MCAP_STORAGE!r} "
                              "(record with `ros2 bag record -s mcap`, or `ros2 bag convert`)",
                              meta)
+    if str(info.get("compression_mode") or "").lower() == "file":
+        raise McapInputError(f"files compressed whole ({info.get('compression_format')!r}, "
+                             "compression_mode file) are not read; decompress them first (or "
+                             "record with --compression-mode message)", meta)
     names = info.get("relative_file_paths")
     if not isinstance(names, list) or not names or not all(isinstance(n, str) for n in names):
         raise McapInputError("field relative_file_paths: expected a non-empty list of file names",
