@@ -82,6 +82,17 @@ def test_discovery_is_recursive_and_ids_are_folder_names_and_stems(make_bag, mak
         found[1].bag
 
 
+def test_campaign_folders_are_not_searched_for_recordings(make_bag, make_episode, tmp_path):
+    root = tmp_path / "work"
+    make_bag("take_1", _one_arm(), folder=root / "recordings")
+    batch = root / "campaign" / "proposals" / "iter_001"
+    make_episode("it001_p00", batch)
+    (batch / "manifest.json").write_text("{}")
+    (root / "campaign" / "manifest.json").write_text("{}")
+    assert [s.episode_id for s in discover_sources([root])] == ["take_1"]
+    assert [s.episode_id for s in discover_sources([batch])] == ["it001_p00"]  # named directly
+
+
 def test_two_sources_with_one_id_name_both(make_bag, make_episode, tmp_path):
     bag = make_bag("take_1", _one_arm())
     loose = make_episode("take_1", tmp_path / "elsewhere")

@@ -2,8 +2,10 @@
 
 A rosbag2 folder (``metadata.yaml``, or only ``<folder>_<k>.mcap`` files: ``io.rosbag2``) is one
 recording whose id is the folder's name; its split files are read in order as one. A loose
-``.mcap`` file is one recording whose id is its stem. Folders are searched recursively (hidden
-folders skipped; a bag folder is not searched inside). Two recordings with one id are an error
+``.mcap`` file is one recording whose id is its stem. Folders are searched recursively; not
+searched inside: hidden folders, bag folders (their files are the bag's), and folders of ours
+holding a ``manifest.json`` (a campaign, a proposal batch: planned trajectories are not
+recordings; name such a folder directly to read it). Two recordings with one id are an error
 naming both.
 """
 
@@ -14,6 +16,7 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
+from ordirl_batch.constants import MANIFEST_FILE
 from ordirl_batch.errors import InputDataError, McapInputError
 from ordirl_batch.io.rosbag2 import METADATA_FILE, BagInfo, is_bag_folder, read_bag_info
 
@@ -53,6 +56,9 @@ def _search(root: Path) -> list[Source]:
         if folder != root and is_bag_folder(folder):
             found.append(_bag(folder))
             dirs[:] = []  # its files are the bag's
+            continue
+        if folder != root and (folder / MANIFEST_FILE).is_file():
+            dirs[:] = []  # a campaign or a proposal batch, not recordings
             continue
         found += [_loose(folder / f) for f in sorted(files)
                   if f.endswith(".mcap") and (folder / f).is_file()]
