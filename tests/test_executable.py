@@ -394,3 +394,19 @@ def test_view_colours_proposal_curves_where_near_a_limit(fitted_campaign_templat
         demo = next(k for k, n in enumerate(names) if n.startswith("demo"))
         assert not any(rgb(c[demo]) == NEAR_LIMIT_RGB for _, c in colours)
     assert marked > 0
+
+
+def test_controller_topic_option(fitted_campaign_template, tmp_path):
+    root = campaign_copy(fitted_campaign_template, tmp_path, "camp")
+    res = run("propose", "--campaign", root, "--n", "1", "--controller-topic", "arm/jtc", code=2)
+    assert res.stderr.count("\n") == 1 and "--controller-topic" in res.stderr
+    res = run("propose", "--campaign", root, "--n", "1", "--controller-topic", "/a/b",
+              "--controller-topic", "/c/d", code=2)  # two controllers for one recorded topic
+    lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1 and "one per topic" in lines[0]
+    run("propose", "--campaign", root, "--n", "1", "--controller-topic",
+        "/arm/jtc/joint_trajectory")
+    (tr,) = read_trajectories(Campaign(root).iteration_dir(1) / "it001_p00.mcap")
+    assert tr.topic == "/arm/jtc/joint_trajectory"
+    batch = json.loads((Campaign(root).iteration_dir(1) / "manifest.json").read_text())
+    assert list(batch["controllers"]) == ["/arm/jtc/joint_trajectory"]
