@@ -83,7 +83,14 @@ def one_run(seed: int, work: Path, quick: bool, mode: str = "exploit") -> dict:
                                          "demos x 1.5": [], "URDF velocity, demos x 1.2 accel": []}
     bound = {"velocity": 0, "acceleration": 0}
     speed = []  # how fast each proposal is against the fastest demonstration (1: as fast)
+    # pre-flight warnings: start away from every demo start, far from the demos, still moving
+    warned = {"start": 0, "far": 0, "end_moving": 0, "clipped": 0}
     for p in props:
+        w = " ".join(p["preflight"]["warnings"])
+        warned["start"] += "starts" in w
+        warned["far"] += "spread from the nearest" in w
+        warned["end_moving"] += "still moving" in w
+        warned["clipped"] += bool(p["preflight"]["clipped"])
         k = p["preflight"]["time_scale"]
         scenarios["demos x 1.2 (used)"].append(k)
         v, a = unscaled_peaks(p)
@@ -99,6 +106,7 @@ def one_run(seed: int, work: Path, quick: bool, mode: str = "exploit") -> dict:
             ka = np.sqrt(np.max(a / np.array(lim["acceleration"], dtype=float)))
             bound["velocity" if kv >= ka else "acceleration"] += 1
     return {"seed": seed, "n": len(props), "scales": scenarios, "bound": bound, "speed": speed,
+            "warned": warned,
             "elapsed_s": time.perf_counter() - t0}
 
 
@@ -142,6 +150,10 @@ def main(argv: Sequence[str] | None = None) -> dict:
           f"ratio and sqrt of peak acceleration ratio): median {q[0]:.3f}, 95th percentile "
           f"{q[1]:.3f}, max {q[2]:.3f}")
     summary["speed_vs_demos"] = {"median": q[0], "p95": q[1], "max": q[2]}
+    n_all = sum(r["n"] for r in runs)
+    warned = {k: sum(r["warned"][k] for r in runs) for k in runs[0]["warned"]}
+    print(f"pre-flight warnings over the {n_all} proposals: {warned}")
+    summary["warnings"] = warned
     payload = {"seeds": args.seeds, "mode": args.mode, "quick": args.quick, "summary": summary,
                "bound": bound,
                "runs": runs, "demo_margin": DEFAULT_DEMO_MARGIN}
