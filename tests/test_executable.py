@@ -231,6 +231,22 @@ def test_check_bad_input_is_one_line(tmp_path, sample_logs_dir):
     assert res.stderr.count("\n") == 1 and "x.mcap" in res.stderr
     res = run("check", sample_logs_dir / "demo_00.mcap", code=2)  # a demo: no JointTrajectory
     assert res.stderr.count("\n") == 1 and "JointTrajectory" in res.stderr
+    # A pose campaign's proposal (JSON PoseInFrame beside a JointState side topic): same line.
+    from ordirl_batch.constants import FOXGLOVE_POSE_SCHEMA, POSE_CHANNELS
+    from tests.test_propose import batch_manifest, motions, record
+
+    camp = Campaign(tmp_path / "pose")
+    manifest = Manifest(tiers=("bad", "good"), channels=POSE_CHANNELS, topic="/ee_pose",
+                        schema_name=FOXGLOVE_POSE_SCHEMA, n_basis=4, n_phase=50)
+    camp.write_manifest(manifest)
+    Y = np.zeros((1, 11, 7))
+    Y[0, :, 6] = 1.0
+    bm = batch_manifest(1, [record(0)]) | {"topic": "/ee_pose", "schema_name": FOXGLOVE_POSE_SCHEMA,
+                                           "channels": list(POSE_CHANNELS)}
+    folder = write_iteration(camp, manifest, 1, motions(Timing(100.0, 0.1).t_ns(), Y),
+                             [record(0)], bm)
+    res = run("check", folder / "it001_p00.mcap", code=2)
+    assert res.stderr.count("\n") == 1 and "no trajectory_msgs/msg/JointTrajectory" in res.stderr
 
 
 def test_limits_precedence_options_over_urdf_over_demos(fresh_campaign, tmp_path):

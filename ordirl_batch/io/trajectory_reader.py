@@ -31,9 +31,15 @@ def read_trajectories(path: str | Path) -> list[TrajectoryMessage]:
     try:
         with open(path, "rb") as f:
             reader = make_reader(f, decoder_factories=[DecoderFactory()])
-            for schema, channel, _, msg in reader.iter_decoded_messages(log_time_order=False):
-                if schema is None or schema.name != JOINT_TRAJECTORY_SCHEMA:
-                    continue
+            summary = reader.get_summary()
+            topics = [] if summary is None else [
+                ch.topic for ch in summary.channels.values()
+                if ch.schema_id in summary.schemas
+                and summary.schemas[ch.schema_id].name == JOINT_TRAJECTORY_SCHEMA]
+            if not topics:
+                return []
+            for _, channel, _, msg in reader.iter_decoded_messages(topics=topics,
+                                                                   log_time_order=False):
                 d = len(msg.joint_names)
                 cols = {"positions": [], "velocities": [], "accelerations": []}
                 for k, point in enumerate(msg.points):

@@ -175,7 +175,8 @@ def make_executable(episode_ids: Sequence[str], W: np.ndarray, manifest: Manifes
         clipped = [c for c, flag in zip(channels, m.clipped, strict=True) if flag]
         report = preflight.report(eid, channels, m.t_ns * 1e-9, m.positions, m.velocities,
                                   m.accelerations, limits, m.time_scale, demos, clipped,
-                                  options.start_tolerance)
+                                  options.start_tolerance,
+                                  controller=manifest.schema_name == JOINT_STATE_SCHEMA)
         out.append(Executable(m, report))
     return out
 

@@ -137,7 +137,8 @@ def _share(peak: float, share: float | None) -> str:
 def report(episode_id: str, channels: Sequence[str], t_s: np.ndarray, positions: np.ndarray,
            velocities: np.ndarray, accelerations: np.ndarray, limits: JointLimits,
            time_scale: float, demos: DemoSet | None, clipped: Sequence[str] = (),
-           start_tolerance: float = DEFAULT_START_TOLERANCE) -> Preflight:
+           start_tolerance: float = DEFAULT_START_TOLERANCE,
+           controller: bool = True) -> Preflight:
     """The pre-flight report of one proposal's motion.
 
     Args:
@@ -146,6 +147,8 @@ def report(episode_id: str, channels: Sequence[str], t_s: np.ndarray, positions:
         time_scale: the factor it was slowed down by.
         demos: the demonstrations to compare with (``None``: no comparison).
         clipped: names of the joints clipped to their position limits.
+        controller: the motion goes to a joint_trajectory_controller (a joint campaign; a pose
+            campaign's channels are an end-effector path).
     """
     Y, V, A = (np.asarray(a, dtype=np.float64) for a in (positions, velocities, accelerations))
     pv, pa = np.abs(V).max(axis=0), np.abs(A).max(axis=0)
@@ -173,16 +176,16 @@ def report(episode_id: str, channels: Sequence[str], t_s: np.ndarray, positions:
         if offset > start_tolerance:
             j = int(np.argmax(np.abs(demos.starts[k] - Y[0])))
             warnings.append(f"starts {offset:.3g} from the nearest demonstration start "
-                            f"({demos.episode_ids[k]}, joint {channels[j]!r}; tolerance "
+                            f"({demos.episode_ids[k]}, {channels[j]!r}; tolerance "
                             f"{start_tolerance:g}): move the robot to the first point first")
     if clipped:
         warnings.append(f"clipped to the position limits ({limits.source}): "
                         f"{', '.join(clipped)}")
     end_v = float(np.abs(V[-1]).max())
     if end_v > END_VELOCITY_TOL:
-        warnings.append(f"still moving at the last point ({end_v:.3g}/s): "
-                        f"joint_trajectory_controller (Iron and later) refuses that unless "
-                        f"allow_nonzero_velocity_at_trajectory_end is true")
+        warnings.append(f"still moving at the last point ({end_v:.3g}/s)" + (
+            ": joint_trajectory_controller (Iron and later) refuses that unless "
+            "allow_nonzero_velocity_at_trajectory_end is true" if controller else ""))
     over = [(f"{j.name} {kind} {100 * share:.0f}%", share if kind == "velocity" else share**0.5)
             for j in joints for kind, share in (("velocity", j.velocity_share),
                                                 ("acceleration", j.acceleration_share))
