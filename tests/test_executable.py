@@ -297,6 +297,9 @@ def test_strict_check_names_the_joint_and_kind():
         check_strict("p", w, B, ("a", "b"), timing, lim)
     m = plan(w, B, d, timing, lim)
     assert m.time_scale > 1 and np.abs(m.velocities).max() <= 0.5
+    tiny = dataclasses.replace(lim, velocity=np.array([1e-4, 1.0]))  # a limit in wrong units
+    with pytest.raises(LimitError, match="units"):
+        plan(w, B, d, timing, tiny)
     lim_pos = joint_limits.JointLimits(np.array([-5.0, -5.0]), np.array([0.5, 5.0]), "urdf")
     with pytest.raises(LimitError, match=r"joint 'a': position .* above its upper limit 0\.5"):
         check_strict("p", w, B, ("a", "b"), timing, lim_pos)

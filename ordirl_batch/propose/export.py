@@ -34,7 +34,7 @@ from ordirl_batch.constants import (
     MODEL_DIR,
     PROPOSAL_METADATA,
 )
-from ordirl_batch.errors import CampaignError
+from ordirl_batch.errors import CampaignError, LimitError
 from ordirl_batch.io.mcap_writer import JointStateTopic, TrajectoryMessage, write_episode
 from ordirl_batch.propose import preflight
 from ordirl_batch.propose.decode import Timing
@@ -171,7 +171,10 @@ def make_executable(episode_ids: Sequence[str], W: np.ndarray, manifest: Manifes
     demos = preflight.DemoSet.from_dataset(df, manifest.n_basis, manifest.n_dofs)
     out = []
     for eid, w in zip(episode_ids, W, strict=True):
-        m = plan(w, manifest.n_basis, manifest.n_dofs, timing, limits)
+        try:
+            m = plan(w, manifest.n_basis, manifest.n_dofs, timing, limits, channels)
+        except LimitError as e:
+            raise LimitError(f"proposal {eid}: {e}") from None
         clipped = [c for c, flag in zip(channels, m.clipped, strict=True) if flag]
         report = preflight.report(eid, channels, m.t_ns * 1e-9, m.positions, m.velocities,
                                   m.accelerations, limits, m.time_scale, demos, clipped,

@@ -25,6 +25,10 @@ from ordirl_batch.propose.decode import Timing
 from ordirl_batch.propose.limits import PEAK_GRID, JointLimits, LimitOptions
 from ordirl_batch.propose.preflight import DEFAULT_START_TOLERANCE
 
+# Slower than this is almost surely a limit in the wrong units (deg/s for rad/s), and would make a
+# file of millions of points: refused with a message instead.
+MAX_TIME_SCALE = 100.0
+
 
 @dataclass(frozen=True)
 class ExecutionOptions:
@@ -95,11 +99,19 @@ def required_scale(w: np.ndarray, n_basis: int, n_dofs: int, duration_s: float,
 
 
 def plan(w: np.ndarray, n_basis: int, n_dofs: int, timing: Timing,
-         limits: JointLimits) -> Motion:
-    """The motion of weights ``w (d * B,)`` at ``timing``'s rate, slowed to the limits."""
+         limits: JointLimits, channels: tuple[str, ...] | None = None) -> Motion:
+    """The motion of weights ``w (d * B,)`` at ``timing``'s rate, slowed to the limits
+    (``channels`` name the joints in an error)."""
     rate = timing.rate_hz
     D0 = (timing.n_steps - 1) / rate  # the duration the samples span
-    k, _, _ = required_scale(w, n_basis, n_dofs, D0, limits)
+    k, share_v, share_a = required_scale(w, n_basis, n_dofs, D0, limits)
+    if k > MAX_TIME_SCALE:
+        j = int(np.argmax(np.maximum(share_v, np.sqrt(share_a))))
+        raise LimitError(f"a proposal would have to run {k:.0f}x slower than the demonstrations "
+                         f"to respect the limits (joint "
+                         f"{channels[j] if channels else j!r}: velocity {share_v[j]:.3g}x, "
+                         f"acceleration {share_a[j]:.3g}x its limit); check the limits and their "
+                         f"units (rad/s, rad/s^2)")
     n_steps = timing.n_steps
     if k > 1.0:
         n_steps = math.ceil(k * D0 * rate - 1e-9) + 1  # round up: never faster than needed
