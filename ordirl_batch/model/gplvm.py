@@ -164,6 +164,41 @@ class GPLVM:
             mean, var = self.decode_torch(torch.as_tensor(Z, dtype=F64))
         return mean.numpy(), var.numpy()
 
+    def project(self, W: np.ndarray, max_iter: int = 100) -> np.ndarray:
+        """Latent points of new weights ``W (m, D)`` in this latent space, ``(m, q)``.
+
+        The GPLVM has no encoder (Fig. 1), so each new episode gets the MAP point of the trained
+        model with everything else held fixed (the training ``Z``, kernel, noise):
+        ``argmin_z D/2 log(v(z) + s_n) + |y - m(z)|^2 / (2 (v(z) + s_n)) + |z|^2 / 2``, ``y`` the
+        standardised weights, ``m, v`` the decoder's posterior; started from the training point
+        whose weights are nearest. The training episodes' own ``Z`` never move (Algorithm 1 keeps
+        the projection ``Pi`` of the demonstrations).
+        """
+        self._require_fit()
+        W = np.asarray(W, dtype=np.float64)
+        D = self._Y.shape[1]
+        if W.ndim != 2 or W.shape[1] != D or not np.all(np.isfinite(W)):
+            raise InputDataError(f"GPLVM.project: W must be a finite (m, {D}) array, got "
+                                 f"shape {W.shape}")
+        if W.shape[0] == 0:
+            return np.zeros((0, self.latent_dim))
+        Y = torch.as_tensor((W - self._mu) / self._std, dtype=F64)
+        nearest = torch.cdist(Y, self._Y).argmin(1)
+        z0 = self._Z[nearest].numpy().reshape(-1)
+        m, q = W.shape[0], self.latent_dim
+
+        def loss(x: Tensor) -> Tensor:
+            Z = x.reshape(m, q)
+            Ks = matern32(Z, self._Z, self._ls, self._s)
+            mean = Ks @ self._alpha
+            v = torch.linalg.solve_triangular(self._L, Ks.transpose(-1, -2), upper=False)
+            var = (self._s - v.pow(2).sum(0)).clamp_min(0.0) + self._noise  # (m,)
+            sq = (Y - mean).pow(2).sum(1)
+            return (0.5 * D * torch.log(var) + 0.5 * sq / var + 0.5 * Z.pow(2).sum(1)).sum()
+
+        x, _ = lbfgsb(loss, z0, None, max_iter)
+        return x.reshape(m, q)
+
     def reconstruction_rmse(self, W: np.ndarray) -> float:
         """RMSE between ``W`` (the training weights) and their decoding through ``Z``."""
         mean, _ = self.decode(self.Z)

@@ -19,6 +19,7 @@ from ordirl_batch.errors import InputDataError, ModelError
 from ordirl_batch.model import checkpoint
 from ordirl_batch.model.evaluation import kfold_scores
 from ordirl_batch.model.gplvm import GPLVM, pca_reconstruction_rmse
+from ordirl_batch.model.latent import latent_space
 from ordirl_batch.model.ordinal_gp import OrdinalGP
 
 _MODEL_PACKAGES = ("torch", "gpytorch", "scipy", "numpy")
@@ -39,6 +40,7 @@ class FitConfig:
     gplvm_max_iter: int = 300
     k_folds: int = 5
     min_labels: int = 4
+    refit_latent: bool = False  # model/latent.py: the latent space is kept once fitted
 
     def __post_init__(self) -> None:
         checks = {"latent_dim": self.latent_dim >= 0, "n_restarts": self.n_restarts >= 1,
@@ -149,11 +151,11 @@ def fit_campaign(campaign_dir: str | Path, config: FitConfig) -> FitReport:
 
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
-    gplvm, recon = None, None
+    gplvm, recon, latent_info = None, None, None
     if q > 0:
-        gplvm = GPLVM(q, config.seed, config.gplvm_max_iter).fit(W)
-        Z = gplvm.Z
-        recon = {"gplvm_rmse": gplvm.reconstruction_rmse(W),
+        gplvm, Z, latent_info = latent_space(campaign.model_dir, ids, W, q, config.seed,
+                                             config.gplvm_max_iter, config.refit_latent)
+        recon = {"gplvm_rmse": float(np.sqrt(np.mean((gplvm.decode(Z)[0] - W) ** 2))),
                  "pca_rmse": pca_reconstruction_rmse(W, q)}
     else:
         Z = W.copy()
@@ -185,7 +187,7 @@ def fit_campaign(campaign_dir: str | Path, config: FitConfig) -> FitReport:
         "hyperparameters": hyper, "elbo": float(reward.elbo),
         "gplvm_log_joint": None if gplvm is None else gplvm.log_joint,
         "sparse": reward.sparse, "train_accuracy": train_acc, "kfold": kfold,
-        "reconstruction": recon, "timings": timings,
+        "reconstruction": recon, "latent": latent_info, "timings": timings,
         "files": {"reward": checkpoint.REWARD_FILE, "latent": checkpoint.LATENT_FILE,
                   **({"gplvm": checkpoint.GPLVM_FILE} if gplvm is not None else {})},
     }

@@ -1,0 +1,281 @@
+"""Closed-loop campaigns against label-only baselines (issue 10).
+
+Per family (``--family via|fold|projectile``, see ``campaign_families.py``) and seed: 20
+demonstrations written as MCAP and graded by the family's teacher (Eq. 10), ingested and fitted
+once (the base campaign, a copy of which every method starts from: same demos, same labels,
+same first model); then per method ``--iterations`` batches of 5, each iteration through the
+stage functions the CLI calls: ``fit_campaign`` -> ``propose`` (ours) or the baseline's batch
+(``campaign_methods.py``) -> execute and grade -> ``ingest``. Nothing but the campaign folder
+passes from one iteration to the next.
+
+Metrics per iteration (means with 95% t-intervals over seeds): the batch's mean true reward, the
+best true reward so far (demos included), the simple regret against the known optimum
+(``C - 0.5`` on the tier scale), and the share of the batch in the top tier; after the last batch,
+the reward model's MSE (Fig. 4) over a fixed set of Sobol points of the first model's latent box
+(decoded, true reward clipped to the tier range) for the methods that fit the model (the latent
+space is fixed within a campaign, so every method is scored on the same points).
+
+    nice -n 10 .venv/bin/python benchmarks/campaign.py --family via --seeds 10
+
+``--first-seed`` moves the seed range (the defaults were chosen on seeds 100..; the reported run
+uses 0..9); the JSON is rewritten after every seed (``--out``/campaign_<family>.json).
+"""
+
+from __future__ import annotations
+
+import shutil
+import sys
+import tempfile
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+if __package__ in (None, ""):
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from benchmarks.campaign_families import FAMILIES, read_truth
+from benchmarks.campaign_methods import BASELINES, baseline_batch
+from benchmarks.common import (
+    figure,
+    fmt,
+    mean_ci95,
+    parse_args,
+    print_table,
+    save_figure,
+    setup_numerics,
+    write_results,
+)
+
+N_DEMOS, BATCH = 20, 5
+OUR_MODES = ("exploit", "explore")
+DEFAULT_METHODS = ("exploit", "explore", "random", "elite", "cem", "qeubo")
+MODEL_MSE_METHODS = ("explore", "random")
+N_EVAL = {"via": 512, "projectile": 256, "fold": 32}
+
+
+def _fit_config(family, seed: int, quick: bool):
+    from ordirl_batch.model.stage import FitConfig
+
+    extra = {"max_iter": 60, "gplvm_max_iter": 100} if quick else {}
+    return FitConfig(latent_dim=family.latent_dim, seed=seed, k_folds=0, n_restarts=1, **extra)
+
+
+def _ingest_config(family):
+    from ordirl_batch.ingest.config import IngestConfig
+
+    return IngestConfig(workers=1, progress=False, **family.ingest_options)
+
+
+def _propose(campaign: Path, mode: str, seed: int, iteration: int, quick: bool) -> list[Path]:
+    from ordirl_batch.acquisition.ucb import UcbOptions
+    from ordirl_batch.propose.config import ProposeConfig
+    from ordirl_batch.propose.stage import propose
+
+    ucb = UcbOptions(n_candidates=256, n_starts=1, maxiter=10) if quick else UcbOptions()
+    report = propose(campaign, ProposeConfig(mode=mode, n=BATCH, seed=seed * 1000 + iteration,
+                                             progress=False, ucb=ucb))
+    return sorted(report.directory.glob("*.mcap"))
+
+
+def _eval_points(base: Path, family, n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """Sobol latent points of the base model's box and their clipped true rewards."""
+    import torch
+
+    from ordirl_batch.acquisition.box import SearchBox
+    from ordirl_batch.campaign import Campaign
+    from ordirl_batch.model.stage import load_model
+    from ordirl_batch.propose.decode import timing_from_dataset
+
+    fitted = load_model(base)
+    box = SearchBox.from_points(fitted.Z)
+    U = torch.quasirandom.SobolEngine(box.dim, scramble=True, seed=seed).draw(n).double().numpy()
+    Z = box.from_unit(U)
+    W = fitted.decode(Z)[0]
+    camp = Campaign(base)
+    manifest = camp.read_manifest()
+    kwargs = {}
+    if family.name == "fold":
+        kwargs["timing"] = timing_from_dataset(camp.read_dataset(manifest))
+    r = family.true_reward_of_weights(W, manifest.n_basis, **kwargs)
+    return Z, np.clip(r, -0.5, family.optimum)
+
+
+def _model_mse(campaign: Path, Z: np.ndarray, r: np.ndarray) -> float:
+    from ordirl_batch.model.stage import load_model
+
+    mean, _ = load_model(campaign).reward.predict(Z)
+    return float(np.mean((mean - r) ** 2))
+
+
+def run_method(method: str, base: Path, work: Path, family, seed: int, iterations: int,
+               quick: bool, demo_best: float, evals) -> dict:
+    from ordirl_batch.ingest.stage import ingest
+    from ordirl_batch.model.stage import fit_campaign
+
+    camp = work / method
+    shutil.copytree(base, camp)
+    t0 = time.perf_counter()
+    rows, best = [], demo_best
+    for it in range(1, iterations + 1):
+        if it > 1 and (method in OUR_MODES or method == "qeubo"):
+            fit_campaign(camp, _fit_config(family, seed, quick))
+        if method in BASELINES:
+            files = baseline_batch(method, camp, BATCH, seed, it, camp / "candidates" / f"{it:03d}",
+                                   quick)
+        else:
+            files = _propose(camp, method, seed, it, quick)
+        out = camp / "executions" / f"iter_{it:03d}"
+        labels = family.execute(files, out)
+        ingest([out], labels, camp, _ingest_config(family))
+        _, r, k = read_truth(out)
+        best = max(best, float(r.max()))
+        rows.append({"iteration": it, "batch_mean": float(r.mean()), "best_so_far": best,
+                     "regret": family.optimum - best, "top_share": float(np.mean(k == 2)),
+                     "rewards": r.tolist(), "tiers": k.tolist()})
+    result = {"rows": rows, "elapsed_s": time.perf_counter() - t0}
+    if evals is not None and method in MODEL_MSE_METHODS:
+        fit_campaign(camp, _fit_config(family, seed, quick))
+        result["model_mse"] = _model_mse(camp, *evals)
+    shutil.rmtree(camp, ignore_errors=True)
+    return result
+
+
+def run_seed(family_name: str, seed: int, methods: Sequence[str], iterations: int,
+             quick: bool, tmp: Path) -> dict:
+    from ordirl_batch.ingest.stage import ingest
+    from ordirl_batch.model.stage import fit_campaign
+
+    family = FAMILIES[family_name](seed)
+    work = tmp / f"seed_{seed}"
+    demos = work / "demos"
+    labels = family.make_demos(N_DEMOS, demos)
+    base = work / "base"
+    ingest([demos], labels, base, _ingest_config(family))
+    fit_campaign(base, _fit_config(family, seed, quick))
+    _, r0, k0 = read_truth(demos)
+    need_eval = any(m in MODEL_MSE_METHODS for m in methods)
+    n_eval = max(8, N_EVAL[family_name] // (8 if quick else 1))
+    evals = _eval_points(base, family, n_eval, seed) if need_eval else None
+    out = {"seed": seed, "demos": {"mean": float(r0.mean()), "best": float(r0.max()),
+                                   "top_share": float(np.mean(k0 == 2)),
+                                   "tiers": np.bincount(k0, minlength=3).tolist()},
+           "methods": {}}
+    if evals is not None:
+        base_mse = _model_mse(base, *evals)
+        out["demos"]["model_mse"] = base_mse
+    for m in methods:
+        out["methods"][m] = run_method(m, base, work, family, seed, iterations, quick,
+                                       float(r0.max()), evals)
+    shutil.rmtree(work, ignore_errors=True)
+    return out
+
+
+def summarise(runs: list[dict], methods: Sequence[str], iterations: int) -> dict:
+    summary = {}
+    for m in methods:
+        per = {}
+        for key in ("batch_mean", "best_so_far", "regret", "top_share"):
+            per[key] = [mean_ci95([r["methods"][m]["rows"][i][key] for r in runs])
+                        for i in range(iterations)]
+        per["total"] = mean_ci95([sum(row["batch_mean"] for row in r["methods"][m]["rows"])
+                                  for r in runs])
+        mse = [r["methods"][m]["model_mse"] for r in runs if "model_mse" in r["methods"][m]]
+        per["model_mse"] = mean_ci95(mse) if mse else None
+        summary[m] = per
+    return summary
+
+
+def targets(summary: dict, runs: list[dict], default: str) -> dict:
+    """The issue's targets that one family can decide."""
+    d = summary[default]
+    others = [m for m in summary if m != default]
+    every_iter = {m: all(d["batch_mean"][i][0] >= summary[m]["batch_mean"][i][0]
+                         for i in range(len(d["batch_mean"]))) for m in others}
+    separated = {m: d["total"][0] - d["total"][1] > summary[m]["total"][0] + summary[m]["total"][1]
+                 for m in ("elite", "cem") if m in summary}
+    b = d["batch_mean"]
+    no_regression = all(b[i + 1][0] >= b[i][0] - b[i][1] for i in range(len(b) - 1))
+    out = {"default": default, "beats_every_baseline_every_iteration": every_iter,
+           "total_above_with_disjoint_ci": separated, "no_regression": no_regression}
+    if "explore" in summary and "random" in summary and summary["explore"]["model_mse"]:
+        out["explore_mse_below_random"] = (summary["explore"]["model_mse"][0]
+                                           < summary["random"]["model_mse"][0])
+    full = [next((row["iteration"] for row in r["methods"][default]["rows"]
+                  if row["top_share"] == 1.0), None) for r in runs]
+    out["first_full_batch"] = full
+    out["runs_full_by_3"] = sum(f is not None and f <= 3 for f in full)
+    return out
+
+
+def plot(summary: dict, family: str, out_dir: Path, iterations: int) -> Path:
+    fig, axes = figure(1, 4, size=(16.0, 3.6))
+    x = np.arange(1, iterations + 1)
+    for ax, key, title in zip(axes[0], ("batch_mean", "best_so_far", "regret", "top_share"),
+                              ("batch mean true reward", "best so far", "simple regret",
+                               "share of batch in top tier"), strict=True):
+        for m, per in summary.items():
+            mean = np.array([v[0] for v in per[key]])
+            half = np.array([v[1] for v in per[key]])
+            ax.plot(x, mean, marker="o", label=m)
+            ax.fill_between(x, mean - half, mean + half, alpha=0.15)
+        ax.set_title(f"{family}: {title}")
+        ax.set_xlabel("iteration")
+    axes[0][0].legend(fontsize=7)
+    return save_figure(fig, out_dir, f"campaign_{family}")
+
+
+def main(argv: Sequence[str] | None = None) -> dict:
+    args = parse_args(__doc__.splitlines()[0], default_seeds=10, argv=argv, extra={
+        "--family": {"choices": sorted(FAMILIES), "required": True},
+        "--first-seed": {"type": int, "default": 0},
+        "--iterations": {"type": int, "default": 5},
+        "--methods": {"default": ",".join(DEFAULT_METHODS),
+                      "help": "comma-separated: our modes and " + ", ".join(BASELINES)},
+        "--default-mode": {"default": "exploit", "help": "the mode the targets are checked for"},
+        "--name": {"default": None, "help": "results file stem (default campaign_<family>)"},
+    })
+    setup_numerics()
+    methods = [m for m in args.methods.split(",") if m]
+    iterations = 2 if args.quick else args.iterations
+    seeds = range(args.first_seed, args.first_seed + args.seeds)
+    name = args.name or f"campaign_{args.family}"
+    runs: list[dict] = []
+    t0 = time.perf_counter()
+    payload: dict = {}
+    with tempfile.TemporaryDirectory(prefix=f"ordirl_campaign_{args.family}_") as tmp:
+        for seed in seeds:
+            ts = time.perf_counter()
+            runs.append(run_seed(args.family, seed, methods, iterations, args.quick, Path(tmp)))
+            line = ", ".join(
+                f"{m} {np.mean([row['batch_mean'] for row in runs[-1]['methods'][m]['rows']]):+.2f}"
+                for m in methods)
+            print(f"{args.family} seed {seed} ({time.perf_counter() - ts:.0f} s): mean batch "
+                  f"reward {line}", flush=True)
+            summary = summarise(runs, methods, iterations)
+            payload = {"family": args.family, "seeds": list(seeds)[:len(runs)],
+                       "iterations": iterations, "methods": methods, "batch": BATCH,
+                       "n_demos": N_DEMOS, "quick": args.quick, "summary": summary,
+                       "targets": targets(summary, runs, args.default_mode)
+                       if args.default_mode in methods else None,
+                       "runs": runs, "elapsed_s": time.perf_counter() - t0}
+            write_results(args.out, name, payload)
+    rows = []
+    for m in methods:
+        s = summary[m]
+        rows.append([m, *(fmt(*v, 2) for v in s["batch_mean"]), fmt(*s["total"], 2),
+                     fmt(*s["regret"][-1], 2), f"{s['top_share'][-1][0]:.0%}",
+                     "-" if s["model_mse"] is None else fmt(*s["model_mse"], 3)])
+    print_table(f"{args.family}: {len(runs)} seeds from {args.first_seed}, batches of {BATCH}",
+                ["method", *(f"it {i}" for i in range(1, iterations + 1)), "total",
+                 "final regret", "final top", "model MSE"], rows)
+    if payload.get("targets"):
+        print("targets:", payload["targets"])
+    if not args.no_plots:
+        plot(summary, args.family, args.out, iterations)
+    return payload
+
+
+if __name__ == "__main__":
+    main()
