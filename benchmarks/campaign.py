@@ -49,7 +49,6 @@ from benchmarks.common import (
 )
 
 N_DEMOS, BATCH = 20, 5
-OUR_MODES = ("exploit", "explore")
 DEFAULT_METHODS = ("exploit", "explore", "random", "elite", "cem", "qeubo")
 MODEL_MSE_METHODS = ("explore", "random")
 N_EVAL = {"via": 512, "projectile": 256, "fold": 32}
@@ -73,9 +72,15 @@ def _propose(campaign: Path, mode: str, seed: int, iteration: int, quick: bool) 
     from ordirl_batch.propose.config import ProposeConfig
     from ordirl_batch.propose.stage import propose
 
+    from ordirl_batch.acquisition.top_tier import TopTierOptions
+
     ucb = UcbOptions(n_candidates=256, n_starts=1, maxiter=10) if quick else UcbOptions()
+    mode, _, opts = mode.partition(":")  # "top:separation=0.2;criterion=mean" (tuning variants)
+    kw = {k: (v if k == "criterion" else float(v))
+          for k, v in (item.split("=") for item in opts.split(";") if item)}
+    top = TopTierOptions(n_candidates=512 if quick else 4096, **kw)
     report = propose(campaign, ProposeConfig(mode=mode, n=BATCH, seed=seed * 1000 + iteration,
-                                             progress=False, ucb=ucb))
+                                             progress=False, ucb=ucb, top=top))
     return sorted(report.directory.glob("*.mcap"))
 
 
@@ -119,7 +124,7 @@ def run_method(method: str, base: Path, work: Path, family, seed: int, iteration
     t0 = time.perf_counter()
     rows, best = [], demo_best
     for it in range(1, iterations + 1):
-        if it > 1 and (method in OUR_MODES or method == "qeubo"):
+        if it > 1 and method not in ("random", "elite", "cem"):
             fit_campaign(camp, _fit_config(family, seed, quick))
         if method in BASELINES:
             files = baseline_batch(method, camp, BATCH, seed, it, camp / "candidates" / f"{it:03d}",

@@ -11,11 +11,11 @@ reward, a teacher that grades by Eq. (10), demonstrations written as real MCAP f
 * ``fold``: the simulated towel fold (``ordirl sim``): pybullet arm, the fold model, the
   regions teacher; true reward in tier units.
 * ``projectile``: the Sec. IV-A pitch, with a target pitch ``alpha`` drawn per seed and a narrow
-  top tier: the reward is ``-(landing error)^(1/3)`` (same order as the paper's minus error, so
-  the same optima), ``r_min`` the worst over the pitch range; the top tier then covers about 3%
-  of the pitch range and the middle one about a quarter, so 20 uniform pitches hold no top-tier
-  one in about half of the seeds (Fig. 2). The "trajectory" is a single joint ramping from 0 to
-  the pitch over 2 s; the executed pitch is where it ends.
+  top tier: the reward is ``-(landing error)^(1/4)`` (same order as the paper's minus error, so
+  the same optima), ``r_min`` the worst over the pitch range; the top tier then covers 1-2% of
+  the pitch range and the middle one 17-50% (alpha drawn in 0.3..0.5), so 20 uniform pitches
+  hold no top-tier one in 63-79% of the seeds (Fig. 2). The "trajectory" is a single joint
+  ramping from -0.5 rad to the pitch over 2 s; the executed pitch is where it ends.
 
 Rewards are reported on the tier scale of the ordinal GP (tier ``k`` spans ``[k - 0.5, k + 0.5)``,
 the optimum is ``C - 0.5``), the fold's own unit.
@@ -42,6 +42,7 @@ LABELS_FILE = "labels.csv"
 TRUTH_FILE = "truth.csv"
 RATER = "benchmark-teacher"
 EPOCH_NS = 1_767_225_600 * 1_000_000_000
+START = -0.5  # rad: the projectile's joint starts below the pitch range, so every ramp moves
 
 
 def write_tables(out: Path, ids: Sequence[str], tiers: Sequence[int],
@@ -220,7 +221,7 @@ class ProjectileFamily(SyntheticFamily):
     def trajectories(self, n: int, rng: np.random.Generator) -> np.ndarray:
         x = self.task.sample(n, rng)[:, 0]
         s = np.linspace(0, 1, int(round(self.duration_s * self.rate_hz)) + 1)
-        return (x[:, None] * s[None, :])[:, :, None]
+        return (START + (x[:, None] - START) * s[None, :])[:, :, None]
 
     def raw_reward(self, Y: np.ndarray) -> np.ndarray:
         err = -self.task.reward(np.asarray(Y)[:, -1, 0])

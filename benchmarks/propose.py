@@ -176,9 +176,64 @@ def part_timing(sizes=(20, 100, 500)) -> dict:
     return out
 
 
+def part_iteration(repeats: int = 2) -> dict:
+    """Issue 10's speed target: one whole iteration (``ordirl ingest`` of 5 executed proposals,
+    ``ordirl fit``, ``ordirl propose`` of 5), each a fresh process as a user runs it, on a 7-joint
+    via-point campaign (``benchmarks/campaign_families.py``) of 20 demos, then 25, ... episodes.
+    Beside it, in the same run, ``ordirl fit --refit-latent`` (the GPLVM retrained every
+    iteration, as before the latent space was kept fixed)."""
+    from benchmarks.campaign_families import ViaPointFamily
+
+    bindir = Path(sys.executable).parent
+    ordirl = str(bindir / "ordirl")
+    env = os.environ | {"PYTHONPATH": str(ROOT)}
+    family = ViaPointFamily(seed=200)  # outside the campaign benchmark's tuning/report seeds
+    rows = []
+    print("\n[iteration] one whole iteration through the CLI (ingest 5, fit, propose 5), wall "
+          "and CPU seconds of the three commands; 7-joint via-point campaign")
+    load = os.getloadavg()[0]
+
+    def run(cmd):
+        wall, cpu, res = _timed(cmd)
+        if res.returncode != 0:
+            raise SystemExit(f"{cmd[1]} failed: {res.stderr}")
+        return wall, cpu
+
+    with tempfile.TemporaryDirectory() as tmp:
+        root = Path(tmp)
+        camp = str(root / "camp")
+        labels = family.make_demos(20, root / "demos")
+        subprocess.run([ordirl, "ingest", str(root / "demos"), "--labels", str(labels),
+                        "--campaign", camp], check=True, env=env, capture_output=True)
+        subprocess.run([ordirl, "fit", "--campaign", camp], check=True, env=env,
+                       capture_output=True)
+        subprocess.run([ordirl, "propose", "--campaign", camp], check=True, env=env,
+                       capture_output=True)
+        for k in range(1, repeats + 1):
+            batch = root / "camp" / "proposals" / f"iter_{k:03d}"
+            out = root / "exec" / f"iter_{k:03d}"
+            lab = family.execute(sorted(batch.glob("*.mcap")), out)
+            n_before = 20 + 5 * (k - 1)
+            w_i, c_i = run([ordirl, "ingest", str(out), "--labels", str(lab), "--campaign", camp])
+            w_r, c_r = run([ordirl, "fit", "--campaign", camp, "--refit-latent"])
+            w_f, c_f = run([ordirl, "fit", "--campaign", camp])  # keeps the first latent space
+            w_p, c_p = run([ordirl, "propose", "--campaign", camp])
+            row = {"episodes_before": n_before, "ingest": [w_i, c_i], "fit": [w_f, c_f],
+                   "fit_refit_latent": [w_r, c_r], "propose": [w_p, c_p],
+                   "iteration_wall_s": w_i + w_f + w_p, "iteration_cpu_s": c_i + c_f + c_p,
+                   "iteration_refit_wall_s": w_i + w_r + w_p}
+            rows.append(row)
+            print(f"  {n_before} -> {n_before + 5} episodes: ingest {w_i:.2f} s, fit {w_f:.2f} s "
+                  f"(refit latent {w_r:.2f} s), propose {w_p:.2f} s; iteration "
+                  f"{row['iteration_wall_s']:.2f} s wall / {row['iteration_cpu_s']:.2f} s CPU "
+                  f"(with the GPLVM refitted {row['iteration_refit_wall_s']:.2f} s)")
+    print(f"  target: <= 10 s wall (load average at start {load:.1f} on {os.cpu_count()} cores)")
+    return {"rows": rows, "load_average": load}
+
+
 def main(argv=None) -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--part", choices=["all", "timing", "toy"], default="all")
+    p.add_argument("--part", choices=["all", "timing", "toy", "iteration"], default="all")
     p.add_argument("--seeds", type=int, default=10)
     p.add_argument("--sizes", default="20,100,500", help="episode counts of the timing part")
     p.add_argument("--json", type=Path, help="also write the figures to this JSON file")
@@ -189,6 +244,8 @@ def main(argv=None) -> None:
     results = {}
     if args.part in ("all", "timing"):
         results["timing"] = part_timing(tuple(int(v) for v in args.sizes.split(",")))
+    if args.part in ("all", "iteration"):
+        results["iteration"] = part_iteration()
     if args.part in ("all", "toy"):
         results["toy"] = part_toy(args.seeds)
     if args.json:

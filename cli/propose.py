@@ -10,7 +10,11 @@ import typer
 from cli.common import handles_errors, out
 
 CampaignDir = Annotated[Path, typer.Option("--campaign", help="Campaign directory.")]
-Mode = Annotated[str, typer.Option("--mode", help="exploit (kappa = 2) or explore (Eq. 8).")]
+Mode = Annotated[str, typer.Option(
+    "--mode", help="top: the probability of the top tier in a trust region around the best "
+                   "episodes; best: the same, for the one trajectory the model believes best "
+                   "(use with --n 1); exploit: UCB with kappa = 2; explore: UCB with the "
+                   "variable kappa of Eq. 8.")]
 Kappa = Annotated[float | None, typer.Option("--kappa", help="A fixed kappa (with exploit).")]
 LAMBDA_HELP_DEFAULT = 0.1  # = propose.config.DEFAULT_LAMBDA (not imported: --help stays torch-free)
 Lambda = Annotated[float | None, typer.Option(

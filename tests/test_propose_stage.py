@@ -97,3 +97,37 @@ def test_model_out_of_date_is_refused(fresh_campaign):
     with pytest.raises(CampaignError, match="ordirl fit"):
         propose(fresh_campaign, ProposeConfig(**FAST))
     assert not camp.proposals_dir.exists()
+
+
+@pytest.mark.parametrize("mode", ["exploit", "top"])
+def test_every_proposal_carries_its_probability_of_the_top_tier(fresh_campaign, mode):
+    from ordirl_batch.model.stage import load_model
+
+    fitted = load_model(fresh_campaign)
+    report = propose(fresh_campaign, ProposeConfig(mode=mode, seed=2, **FAST))
+    batch = json.loads((report.directory / "manifest.json").read_text())
+    assert batch["mode"] == mode and ("trust_region" in batch) == (mode == "top")
+    for p, entry in zip(report.proposals, batch["proposals"], strict=True):
+        rec = parse_proposal_record(read_episode(p.path).metadata[PROPOSAL_METADATA])
+        expect = float(fitted.reward.predict_proba(np.array(p.z)[None])[0, -1])
+        assert rec.p_top == pytest.approx(expect, abs=1e-12)
+        assert entry["p_top"] == pytest.approx(expect, abs=1e-12) and p.p_top == rec.p_top
+
+
+def test_best_mode_writes_the_one_most_probable_top_tier_trajectory(fresh_campaign):
+    from ordirl_batch.acquisition.box import SearchBox
+    from ordirl_batch.model.stage import load_model
+
+    fitted = load_model(fresh_campaign)
+    report = propose(fresh_campaign, ProposeConfig(mode="best", n=1, seed=0, progress=False))
+    assert len(report.proposals) == 1
+    p = report.proposals[0]
+    rec = parse_proposal_record(read_episode(p.path).metadata[PROPOSAL_METADATA])
+    assert rec.mode == "best" and 0 < rec.p_top <= 1
+    # No labelled episode is more likely top tier than the pick, and no point of the search box
+    # sampled independently is clearly more likely either.
+    labelled = fitted.Z[fitted.y >= 0]
+    assert rec.p_top >= fitted.reward.predict_proba(labelled)[:, -1].max() - 0.02
+    box = SearchBox.from_points(fitted.Z)
+    U = np.random.default_rng(1).uniform(size=(2000, box.dim))
+    assert rec.p_top >= fitted.reward.predict_proba(box.from_unit(U))[:, -1].max() - 0.05

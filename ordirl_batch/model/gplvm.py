@@ -167,12 +167,14 @@ class GPLVM:
     def project(self, W: np.ndarray, max_iter: int = 100) -> np.ndarray:
         """Latent points of new weights ``W (m, D)`` in this latent space, ``(m, q)``.
 
-        The GPLVM has no encoder (Fig. 1), so each new episode gets the MAP point of the trained
-        model with everything else held fixed (the training ``Z``, kernel, noise):
-        ``argmin_z D/2 log(v(z) + s_n) + |y - m(z)|^2 / (2 (v(z) + s_n)) + |z|^2 / 2``, ``y`` the
-        standardised weights, ``m, v`` the decoder's posterior; started from the training point
-        whose weights are nearest. The training episodes' own ``Z`` never move (Algorithm 1 keeps
-        the projection ``Pi`` of the demonstrations).
+        The GPLVM has no encoder (Fig. 1), so each new episode gets the point whose decoding is
+        nearest its weights, with the latent prior, everything else held fixed (the training
+        ``Z``, kernel, noise ``s_n``): ``argmin_z |y - m(z)|^2 / (2 s_n) + |z|^2 / 2``, ``y`` the
+        standardised weights, ``m`` the decoder's mean; started from the training point whose
+        weights are nearest. (The full predictive density, with the decoder variance ``v(z)`` in
+        the denominator, rewards an episode off the manifold for fleeing to where ``v`` is large,
+        far from every demonstration.) The training episodes' own ``Z`` never move (Algorithm 1
+        keeps the projection ``Pi`` of the demonstrations).
         """
         self._require_fit()
         W = np.asarray(W, dtype=np.float64)
@@ -190,11 +192,8 @@ class GPLVM:
         def loss(x: Tensor) -> Tensor:
             Z = x.reshape(m, q)
             Ks = matern32(Z, self._Z, self._ls, self._s)
-            mean = Ks @ self._alpha
-            v = torch.linalg.solve_triangular(self._L, Ks.transpose(-1, -2), upper=False)
-            var = (self._s - v.pow(2).sum(0)).clamp_min(0.0) + self._noise  # (m,)
-            sq = (Y - mean).pow(2).sum(1)
-            return (0.5 * D * torch.log(var) + 0.5 * sq / var + 0.5 * Z.pow(2).sum(1)).sum()
+            sq = (Y - Ks @ self._alpha).pow(2).sum(1)  # (m,)
+            return (0.5 * sq / self._noise + 0.5 * Z.pow(2).sum(1)).sum()
 
         x, _ = lbfgsb(loss, z0, None, max_iter)
         return x.reshape(m, q)

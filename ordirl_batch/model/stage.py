@@ -69,6 +69,7 @@ class FitReport:
     elbo: float
     reconstruction: dict[str, float] | None
     timings: dict[str, float] = field(default_factory=dict)
+    latent: dict[str, Any] | None = None  # model/latent.py: fitted now or kept (fixed)
 
 
 @dataclass
@@ -193,7 +194,7 @@ def fit_campaign(campaign_dir: str | Path, config: FitConfig) -> FitReport:
     }
     checkpoint.save(campaign.model_dir, reward_state, gplvm_state, latent, metadata)
     return FitReport(campaign.model_dir, model_hash, df.height, int(labelled.sum()), counts, q,
-                     train_acc, kfold, hyper, float(reward.elbo), recon, timings)
+                     train_acc, kfold, hyper, float(reward.elbo), recon, timings, latent_info)
 
 
 def load_model(campaign_dir: str | Path, model_dir: str | Path | None = None) -> FittedModel:

@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from ordirl_batch.acquisition.box import DEFAULT_MARGIN
+from ordirl_batch.acquisition.top_tier import TopTierOptions
 from ordirl_batch.acquisition.ucb import UcbOptions
 from ordirl_batch.constants import DEFAULT_BATCH_SIZE, EXPLOIT_KAPPA
 from ordirl_batch.errors import InputDataError
@@ -20,7 +21,11 @@ from ordirl_batch.propose.preflight import Preflight
 # (0.847, 0.796, 0.832, 0.834, 0.825); paired against 0.2: -0.036 +- 0.042, lower in 8/10 seeds;
 # against 0.05: -0.051 +- 0.047. The differences are small: a weak preference, not a sharp optimum.
 DEFAULT_LAMBDA = 0.1
-MODES = ("exploit", "explore")
+# exploit / explore: the paper's UCB (kappa = 2 / Eq. 8). top: the probability of the top tier in
+# a trust region around the best episodes (acquisition/top_tier.py); best: the same choice, meant
+# for ``--n 1``, the one trajectory the model believes best, after a campaign.
+MODES = ("exploit", "explore", "top", "best")
+UCB_MODES = ("exploit", "explore")
 
 
 @dataclass(frozen=True)
@@ -28,14 +33,17 @@ class ProposeConfig:
     """Options of one ``propose`` run.
 
     Attributes:
-        mode: ``"exploit"`` (kappa = 2, or ``kappa``) or ``"explore"`` (Eq. 8).
+        mode: ``"exploit"`` (kappa = 2, or ``kappa``), ``"explore"`` (Eq. 8), ``"top"`` (the
+            probability of the top tier in the trust region of the best episodes) or ``"best"``
+            (the same, for the one trajectory the model believes best).
         kappa: a fixed kappa (``--kappa K``); not allowed with ``mode="explore"``.
         lambda_: Eq. (8) interval width, share of the box span, in ``(0, 1]``.
         n: batch size (Sec. IV-C: 5).
         seed: seeds the maximiser (same seed, same batch).
         urdf: a URDF whose joint limits replace the data's recorded range.
         margin: search box margin, share of the data's latent span per side.
-        ucb: maximiser options.
+        ucb: maximiser options (exploit, explore).
+        top: options of the top-tier acquisition (top, best).
         progress: show a progress bar on stderr.
         execution: controller topics, velocity / acceleration / position limits, strictness
             (``propose.motion.ExecutionOptions``).
@@ -49,6 +57,7 @@ class ProposeConfig:
     urdf: Path | None = None
     margin: float = DEFAULT_MARGIN
     ucb: UcbOptions = field(default_factory=UcbOptions)
+    top: TopTierOptions = field(default_factory=TopTierOptions)
     progress: bool = True
     execution: ExecutionOptions = field(default_factory=ExecutionOptions)
 
@@ -56,9 +65,9 @@ class ProposeConfig:
         if self.mode not in MODES:
             raise InputDataError(f"mode must be one of {MODES}, got {self.mode!r}")
         if self.kappa is not None:
-            if self.mode == "explore":
-                raise InputDataError("--kappa sets a fixed kappa; it cannot be combined with "
-                                     "--mode explore (the variable kappa of Eq. 8)")
+            if self.mode != "exploit":
+                raise InputDataError(f"--kappa sets a fixed kappa of UCB; it goes with --mode "
+                                     f"exploit, not --mode {self.mode}")
             if not (np.isfinite(self.kappa) and self.kappa >= 0):
                 raise InputDataError(f"kappa must be a finite number >= 0, got {self.kappa}")
         if not (np.isfinite(self.lambda_) and 0 < self.lambda_ <= 1):
@@ -76,8 +85,8 @@ class ProposeConfig:
 
     @property
     def fixed_kappa(self) -> float | None:
-        """The constant kappa, or None for Eq. (8)."""
-        if self.mode == "explore":
+        """The constant kappa, or None for Eq. (8) and the modes without UCB."""
+        if self.mode != "exploit":
             return None
         return EXPLOIT_KAPPA if self.kappa is None else float(self.kappa)
 
@@ -96,6 +105,7 @@ class ProposalSummary:
     believed_tier: str
     clipped: bool
     preflight: Preflight | None = None
+    p_top: float | None = None
 
 
 @dataclass(frozen=True)

@@ -48,6 +48,7 @@ class ProposalRecord:
     limits: str | None = None
     time_scale: float | None = None  # the uniform slow-down applied (1: none)
     joint_limits: Mapping[str, Any] | None = None
+    p_top: float | None = None  # probability of the top tier under the fitted model
 
     def to_metadata(self) -> dict[str, str]:
         """The string map written into the MCAP (validated against the schema)."""
@@ -77,6 +78,8 @@ class ProposalRecord:
             out["time_scale"] = repr(float(self.time_scale))
         if self.joint_limits is not None:
             out["joint_limits"] = json.dumps(self.joint_limits)
+        if self.p_top is not None:
+            out["p_top"] = repr(float(self.p_top))
         validate(out, "proposal_record")
         return out
 
@@ -96,6 +99,8 @@ def parse_proposal_record(record: Mapping[str, str],
         values = {}
         for field in ("mu", "sigma", "kappa", "ucb"):
             values[field] = float(record[field])
+        field = "p_top"
+        ptop = float(record["p_top"]) if record.get("p_top") else None
         field = "clipped_channels"
         channels: Sequence[str] = json.loads(record.get("clipped_channels", "[]"))
         field = "lambda"
@@ -115,4 +120,4 @@ def parse_proposal_record(record: Mapping[str, str],
         believed_tier=int(record["believed_tier"]) if "believed_tier" in record else None,
         lambda_=lam, seed=int(record["seed"]) if "seed" in record else None,
         clipped_channels=tuple(str(c) for c in channels), limits=record.get("limits"),
-        time_scale=scale, joint_limits=table, **values)
+        time_scale=scale, joint_limits=table, p_top=ptop, **values)

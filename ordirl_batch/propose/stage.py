@@ -18,10 +18,11 @@ import numpy as np
 from ordirl_batch.acquisition.batch import BatchPick, select_batch
 from ordirl_batch.acquisition.box import SearchBox
 from ordirl_batch.acquisition.kappa import FixedKappa, KappaRule, VariableKappa
+from ordirl_batch.acquisition.top_tier import p_top, select_top_batch
 from ordirl_batch.campaign import Campaign, tier_index
 from ordirl_batch.errors import CampaignError
 from ordirl_batch.propose import limits as joint_limits
-from ordirl_batch.propose.config import ProposalSummary, ProposeConfig, ProposeReport
+from ordirl_batch.propose.config import UCB_MODES, ProposalSummary, ProposeConfig, ProposeReport
 from ordirl_batch.propose.decode import decode_latent, timing_from_dataset
 from ordirl_batch.propose.export import (
     check_writable,
@@ -64,7 +65,6 @@ def propose(campaign_dir: str | Path, config: ProposeConfig | None = None) -> Pr
                             f"{changed[:5]}{' ...' if len(changed) > 5 else ''}): run `ordirl fit` "
                             f"first", campaign.model_dir)
     box = SearchBox.from_points(Z, config.margin)
-    rule = _kappa_rule(config, Z[y >= 0], box)
     limits = joint_limits.resolve(manifest.channels, df, manifest.n_basis, config.urdf,
                                   config.execution.limits)
     controllers = controller_layout(manifest, config.execution.controller_topics)
@@ -76,14 +76,22 @@ def propose(campaign_dir: str | Path, config: ProposeConfig | None = None) -> Pr
         raise CampaignError(f"episode ids {clash} are already in the dataset",
                             campaign.dataset_path)
 
-    batch = _select(fitted.reward, box, rule, config)
+    if config.mode in UCB_MODES:
+        batch = _select(fitted.reward, box, _kappa_rule(config, Z[y >= 0], box), config)
+        region = None
+    else:
+        batch, region = select_top_batch(fitted.reward, box, Z[y >= 0], y[y >= 0], config.n,
+                                         seed=config.seed, options=config.top)
+    # Every proposal's probability of the top tier, under the fitted model (no believed labels).
+    top = p_top(fitted.reward, batch.Z)
+    lambda_ = config.lambda_ if config.mode == "explore" else None
     decoded = decode_latent(batch.Z, fitted.decode, manifest.n_basis, manifest.n_dofs, timing,
                             limits)
     plans = make_executable(new_ids, decoded.W, manifest, df, timing, limits, config.execution)
     mode = config.mode
     records, summaries, entries = [], [], []
     folder = campaign.iteration_dir(iteration)
-    for p, eid, plan in zip(batch.picks, new_ids, plans, strict=True):
+    for p, eid, plan, pt in zip(batch.picks, new_ids, plans, top, strict=True):
         clipped = plan.motion.clipped
         channels = [c for c, flag in zip(manifest.channels, clipped, strict=True) if flag]
         tier_name = manifest.tiers[p.believed_tier]
@@ -91,26 +99,28 @@ def propose(campaign_dir: str | Path, config: ProposeConfig | None = None) -> Pr
             episode_id=eid, iteration=iteration, index=p.index, z=tuple(p.z.tolist()), mu=p.mu,
             sigma=p.sigma, kappa=p.kappa, ucb=p.ucb, model_hash=fitted.model_hash, mode=mode,
             clipped=bool(clipped.any()), believed_tier=p.believed_tier,
-            lambda_=config.lambda_ if config.fixed_kappa is None else None, seed=config.seed,
+            lambda_=lambda_, seed=config.seed,
             clipped_channels=tuple(channels), limits=limits.source,
-            time_scale=plan.motion.time_scale, joint_limits=limits.to_json(manifest.channels)))
+            time_scale=plan.motion.time_scale, joint_limits=limits.to_json(manifest.channels),
+            p_top=float(pt)))
         entries.append({"episode_id": eid, "file": f"{eid}.mcap", "index": p.index,
                         "z": p.z.tolist(), "mu": p.mu, "sigma": p.sigma, "kappa": p.kappa,
-                        "ucb": p.ucb, "believed_tier": tier_name,
+                        "ucb": p.ucb, "believed_tier": tier_name, "p_top": float(pt),
                         "clipped": bool(clipped.any()), "clipped_channels": channels,
                         "time_scale": plan.motion.time_scale, "csv": f"{eid}.csv",
                         "preflight": plan.preflight.to_json()})
         summaries.append(ProposalSummary(eid, folder / f"{eid}.mcap", tuple(p.z.tolist()), p.mu,
                                          p.sigma, p.kappa, p.ucb, tier_name, bool(clipped.any()),
-                                         preflight=plan.preflight))
+                                         preflight=plan.preflight, p_top=float(pt)))
     batch_manifest: dict[str, Any] = {
         "format_version": 1, "iteration": iteration,
         "created_utc": datetime.now(UTC).isoformat(timespec="seconds"),
         "mode": mode, "kappa": config.fixed_kappa,
-        "lambda": config.lambda_ if config.fixed_kappa is None else None,
+        "lambda": lambda_,
         "n": config.n, "seed": config.seed, "model_hash": fitted.model_hash,
         "latent_dim": int(Z.shape[1]),
         "search_box": box.to_dict() | {"margin": config.margin},
+        **({} if region is None else {"trust_region": region.to_dict()}),
         "timing": {"rate_hz": timing.rate_hz, "duration_s": timing.duration_s,
                    "n_steps": timing.n_steps},
         "limits": limits.to_json(manifest.channels) | {

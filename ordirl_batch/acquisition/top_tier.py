@@ -1,0 +1,120 @@
+"""Acquisition on the probability of the top tier, inside a trust region around the best episodes.
+
+``p_top(z) = p(o = C - 1 | z)``, the ordinal GP's closed-form predictive marginal (Eq. 3 with the
+latent variance added), is bounded by 1: unlike ``mu + kappa sigma`` on the latent reward it does
+not reward a mean that overshoots past the top tier's edge, and it is what a teacher's "good"
+means. It is maximised over a trust region (as TuRBO, Eriksson et al. 2019): the bounding box of
+the latent points of the episodes in the best tier seen so far, widened by ``radius`` reward
+lengthscales on each side and cut to the search box. Near those episodes the GPLVM decodes to
+trajectories like theirs (the decoder reverts to the mean trajectory far from its data), so the
+batch stays on the demonstrations' manifold.
+
+The batch: picks are made one after another from a scrambled Sobol set of the trust region, each
+the most probable top-tier candidate at least ``separation`` lengthscales (scaled Euclidean
+distance) from the earlier picks. No label is believed: the kriging believer conditioned every
+later pick on a guessed tier (a middle-tier guess pulls the mean down around the pick and pushes
+the next picks away from where the model expects the top tier); the separation alone spreads
+the batch along the region the model thinks best. The stateless trust region is recomputed from
+the campaign's labels at every iteration: it follows the best tier as it improves.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from ordirl_batch.acquisition.batch import BatchPick, BatchResult
+from ordirl_batch.acquisition.box import SearchBox
+from ordirl_batch.errors import InputDataError
+
+# Chosen on the campaign benchmark's tuning seeds (100..), not the reported ones (0..9).
+DEFAULT_RADIUS = 1.0  # trust region margin around the best episodes, in reward lengthscales
+DEFAULT_SEPARATION = 0.5  # smallest distance between two picks, in reward lengthscales
+
+
+CRITERIA = ("p_top", "mean")
+
+
+@dataclass(frozen=True)
+class TopTierOptions:
+    """``n_candidates`` Sobol points scored; ``radius`` and ``separation`` in lengthscales;
+    ``criterion``: ``p_top`` (the probability of the top tier) or ``mean`` (the latent reward's
+    posterior mean, kappa = 0)."""
+
+    n_candidates: int = 4096
+    radius: float = DEFAULT_RADIUS
+    separation: float = DEFAULT_SEPARATION
+    criterion: str = "p_top"
+
+    def __post_init__(self) -> None:
+        if self.criterion not in CRITERIA:
+            raise InputDataError(f"criterion must be one of {CRITERIA}, got {self.criterion!r}")
+        if self.n_candidates < 1 or not self.radius > 0 or not self.separation >= 0:
+            raise InputDataError(f"bad top-tier options: n_candidates={self.n_candidates}, "
+                                 f"radius={self.radius}, separation={self.separation}")
+
+
+def lengthscales(model, q: int, box: SearchBox) -> np.ndarray:
+    """The reward GP's ARD lengthscales ``(q,)`` (a fifth of the box span if it has none)."""
+    ls = getattr(model, "hyperparameters", {}).get("lengthscale") if hasattr(
+        model, "hyperparameters") else None
+    ls = np.asarray(ls, dtype=np.float64).reshape(-1) if ls is not None else None
+    if ls is None or ls.size != q or not np.all(np.isfinite(ls)) or np.any(ls <= 0):
+        return box.span / 5
+    return np.minimum(ls, box.span)
+
+
+def trust_region(box: SearchBox, Z_best: np.ndarray, ls: np.ndarray, radius: float) -> SearchBox:
+    """Bounding box of ``Z_best (k, q)`` widened by ``radius * ls`` per side, inside ``box``."""
+    lo = np.maximum(Z_best.min(0) - radius * ls, box.lower)
+    hi = np.minimum(Z_best.max(0) + radius * ls, box.upper)
+    tiny = hi - lo < 1e-9 * box.span
+    return SearchBox(np.where(tiny, box.lower, lo), np.where(tiny, box.upper, hi))
+
+
+def p_top(model, Z: np.ndarray) -> np.ndarray:
+    """``p(o = C - 1 | z)`` at ``Z (m, q)``, shape ``(m,)``."""
+    return np.asarray(model.predict_proba(np.atleast_2d(Z)))[:, -1]
+
+
+def select_top_batch(model, box: SearchBox, Z: np.ndarray, y: np.ndarray, n: int, *,
+                     seed: int = 0, options: TopTierOptions | None = None
+                     ) -> tuple[BatchResult, SearchBox]:
+    """``n`` picks maximising ``p_top`` in the trust region of the best tier of ``y``.
+
+    Args:
+        model: the fitted reward model (``predict``, ``predict_proba``).
+        box: the search box.
+        Z: latent points of the labelled episodes ``(N, q)``; y: their tiers ``(N,)``.
+        n: batch size.
+
+    Returns:
+        The batch (``kappa`` 0 and ``ucb`` the mean: no UCB is involved) and the trust region.
+    """
+    options = options or TopTierOptions()
+    Z = np.atleast_2d(np.asarray(Z, dtype=np.float64))
+    y = np.asarray(y)
+    if n < 1 or Z.shape[0] == 0 or Z.shape[0] != y.shape[0]:
+        raise InputDataError(f"top-tier batch: need n >= 1 and labelled points, got n={n}, "
+                             f"{Z.shape[0]} points, {y.shape[0]} labels")
+    ls = lengthscales(model, box.dim, box)
+    region = trust_region(box, Z[y == y.max()], ls, options.radius)
+    m = 1 << int(np.ceil(np.log2(max(options.n_candidates, 2))))
+    sobol = torch.quasirandom.SobolEngine(region.dim, scramble=True, seed=int(seed) % (1 << 62))
+    C = region.from_unit(sobol.draw(m, dtype=torch.float64).numpy())
+    mean, var = model.predict(C)
+    score = p_top(model, C) if options.criterion == "p_top" else mean
+    free = np.ones(C.shape[0], dtype=bool)
+    picks = []
+    for s in range(n):
+        if not free.any():  # the region is full at this separation: allow repeats
+            free[:] = True
+        i = int(np.flatnonzero(free)[np.argmax(score[free])])
+        picks.append(BatchPick(index=s, z=C[i].copy(), mu=float(mean[i]),
+                               sigma=float(np.sqrt(max(var[i], 0.0))), kappa=0.0,
+                               ucb=float(mean[i]), believed_tier=int(
+                                   np.argmax(model.predict_proba(C[i:i + 1])[0]))))
+        free &= np.linalg.norm((C - C[i]) / ls, axis=1) >= options.separation
+    return BatchResult(picks=tuple(picks), Z=np.stack([p.z for p in picks])), region
