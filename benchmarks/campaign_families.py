@@ -256,6 +256,7 @@ class FoldFamily:
 
         from ordirl_batch.sim.execute import execute_proposals
 
+        out.parent.mkdir(parents=True, exist_ok=True)
         with tempfile.TemporaryDirectory(dir=out.parent) as tmp:
             for f in files:  # execute_proposals runs a folder of proposals
                 shutil.copy(f, Path(tmp) / f.name)

@@ -34,7 +34,7 @@ def test_p_top_is_the_models_top_tier_probability(bowl_model):
 def test_batch_stays_in_the_trust_region_apart_and_near_the_optimum(bowl_model):
     m = bowl_model
     opts = TopTierOptions(n_candidates=1024, radius=1.0, separation=0.3)
-    batch, region = select_top_batch(m.gp, m.box, m.X, m.y, 5, seed=3, options=opts)
+    batch, region, _ = select_top_batch(m.gp, m.box, m.X, m.y, 5, seed=3, options=opts)
     assert batch.Z.shape == (5, 2)
     assert region.contains(batch.Z).all() and m.box.contains(region.lower[None]).all()
     best = m.X[m.y == m.y.max()]
@@ -50,7 +50,7 @@ def test_batch_stays_in_the_trust_region_apart_and_near_the_optimum(bowl_model):
     # The true optimum of the bowl is (0.3, -0.2): the first pick is near it.
     assert np.linalg.norm(batch.Z[0] - np.array([0.3, -0.2])) < 0.5
     # Same seed, same batch.
-    again, _ = select_top_batch(m.gp, m.box, m.X, m.y, 5, seed=3, options=opts)
+    again, _, _ = select_top_batch(m.gp, m.box, m.X, m.y, 5, seed=3, options=opts)
     np.testing.assert_array_equal(again.Z, batch.Z)
 
 

@@ -32,6 +32,7 @@ from ordirl_batch.errors import InputDataError
 # Chosen on the campaign benchmark's tuning seeds (100..), not the reported ones (0..9).
 DEFAULT_RADIUS = 1.0  # trust region margin around the best episodes, in reward lengthscales
 DEFAULT_SEPARATION = 0.5  # smallest distance between two picks, in reward lengthscales
+DEFAULT_MIXTURES = 256  # candidates from mixtures of the elites' weights (mixtures.py)
 
 
 CRITERIA = ("p_top", "mean")
@@ -47,11 +48,13 @@ class TopTierOptions:
     radius: float = DEFAULT_RADIUS
     separation: float = DEFAULT_SEPARATION
     criterion: str = "p_top"
+    n_mixtures: int = DEFAULT_MIXTURES
 
     def __post_init__(self) -> None:
         if self.criterion not in CRITERIA:
             raise InputDataError(f"criterion must be one of {CRITERIA}, got {self.criterion!r}")
-        if self.n_candidates < 1 or not self.radius > 0 or not self.separation >= 0:
+        if (self.n_candidates < 1 or not self.radius > 0 or not self.separation >= 0
+                or self.n_mixtures < 0):
             raise InputDataError(f"bad top-tier options: n_candidates={self.n_candidates}, "
                                  f"radius={self.radius}, separation={self.separation}")
 
@@ -80,8 +83,9 @@ def p_top(model, Z: np.ndarray) -> np.ndarray:
 
 
 def select_top_batch(model, box: SearchBox, Z: np.ndarray, y: np.ndarray, n: int, *,
-                     seed: int = 0, options: TopTierOptions | None = None
-                     ) -> tuple[BatchResult, SearchBox]:
+                     seed: int = 0, options: TopTierOptions | None = None,
+                     extra: np.ndarray | None = None
+                     ) -> tuple[BatchResult, SearchBox, np.ndarray]:
     """``n`` picks maximising ``p_top`` in the trust region of the best tier of ``y``.
 
     Args:
@@ -89,9 +93,11 @@ def select_top_batch(model, box: SearchBox, Z: np.ndarray, y: np.ndarray, n: int
         box: the search box.
         Z: latent points of the labelled episodes ``(N, q)``; y: their tiers ``(N,)``.
         n: batch size.
+        extra: more candidates ``(k, q)`` scored first (the projected elite mixtures).
 
     Returns:
-        The batch (``kappa`` 0 and ``ucb`` the mean: no UCB is involved) and the trust region.
+        The batch (``kappa`` 0 and ``ucb`` the mean: no UCB is involved), the trust region, and
+        each pick's index into ``[extra; trust-region candidates]`` ``(n,)``.
     """
     options = options or TopTierOptions()
     Z = np.atleast_2d(np.asarray(Z, dtype=np.float64))
@@ -104,17 +110,21 @@ def select_top_batch(model, box: SearchBox, Z: np.ndarray, y: np.ndarray, n: int
     m = 1 << int(np.ceil(np.log2(max(options.n_candidates, 2))))
     sobol = torch.quasirandom.SobolEngine(region.dim, scramble=True, seed=int(seed) % (1 << 62))
     C = region.from_unit(sobol.draw(m, dtype=torch.float64).numpy())
+    if extra is not None and len(extra):
+        C = np.vstack([np.asarray(extra, dtype=np.float64).reshape(-1, box.dim), C])
     mean, var = model.predict(C)
     score = p_top(model, C) if options.criterion == "p_top" else mean
     free = np.ones(C.shape[0], dtype=bool)
-    picks = []
+    picks, index = [], []
     for s in range(n):
         if not free.any():  # the region is full at this separation: allow repeats
             free[:] = True
         i = int(np.flatnonzero(free)[np.argmax(score[free])])
+        index.append(i)
         picks.append(BatchPick(index=s, z=C[i].copy(), mu=float(mean[i]),
                                sigma=float(np.sqrt(max(var[i], 0.0))), kappa=0.0,
                                ucb=float(mean[i]), believed_tier=int(
                                    np.argmax(model.predict_proba(C[i:i + 1])[0]))))
         free &= np.linalg.norm((C - C[i]) / ls, axis=1) >= options.separation
-    return BatchResult(picks=tuple(picks), Z=np.stack([p.z for p in picks])), region
+    return (BatchResult(picks=tuple(picks), Z=np.stack([p.z for p in picks])), region,
+            np.asarray(index, dtype=np.int64))

@@ -89,8 +89,13 @@ class GPLVM:
         Y = torch.as_tensor((W - self._mu) / self._std, dtype=F64)
         Z0, _ = pca(Y.numpy(), q)
         x0 = np.concatenate([Z0.reshape(-1), np.zeros(q), [0.0], [math.log(0.1)]])
-        bounds = ([(None, None)] * (N * q) + [tuple(map(math.log, LS_BOUNDS))] * q
-                  + [tuple(map(math.log, OS_BOUNDS)), tuple(map(math.log, NOISE_BOUNDS))])
+        # Lengthscales and output scale are held at 1 (the weights are standardised to unit
+        # variance): the likelihood depends on Z only through Z / lengthscale, and a large output
+        # scale makes any short latent step a large step in the weights, so with them free the
+        # standard-normal prior shrinks Z (squashed clusters, one point left far out) until a
+        # bound stops it. Held fixed, the prior sets the latent scale; the noise stays free.
+        bounds = ([(None, None)] * (N * q) + [(0.0, 0.0)] * q + [(0.0, 0.0)]
+                  + [tuple(map(math.log, NOISE_BOUNDS))])
 
         def loss(x: Tensor) -> Tensor:
             Z, ls, s, noise = self._unpack(x, N)

@@ -59,6 +59,12 @@ def decode_latent(Z: np.ndarray, decode: Callable[[np.ndarray], tuple[np.ndarray
                   limits: JointLimits | None) -> Decoded:
     """``Z (n, q)`` -> weights (decoder mean) -> trajectories ``(n, T, d)`` -> clipped."""
     W, _ = decode(np.asarray(Z, dtype=np.float64))
+    return decode_weights(W, n_basis, n_dofs, timing, limits)
+
+
+def decode_weights(W: np.ndarray, n_basis: int, n_dofs: int, timing: Timing,
+                   limits: JointLimits | None) -> Decoded:
+    """ProMP weights ``W (n, D)`` -> trajectories ``(n, T, d)`` -> clipped."""
     W = np.asarray(W, dtype=np.float64)
     Y = promp.trajectory(W, n_basis, n_dofs, n_steps=timing.n_steps)  # Eq. (9)
     if limits is None:

@@ -18,12 +18,13 @@ import numpy as np
 from ordirl_batch.acquisition.batch import BatchPick, select_batch
 from ordirl_batch.acquisition.box import SearchBox
 from ordirl_batch.acquisition.kappa import FixedKappa, KappaRule, VariableKappa
+from ordirl_batch.acquisition.mixtures import elite_mixtures
 from ordirl_batch.acquisition.top_tier import p_top, select_top_batch
 from ordirl_batch.campaign import Campaign, tier_index
 from ordirl_batch.errors import CampaignError
 from ordirl_batch.propose import limits as joint_limits
 from ordirl_batch.propose.config import UCB_MODES, ProposalSummary, ProposeConfig, ProposeReport
-from ordirl_batch.propose.decode import decode_latent, timing_from_dataset
+from ordirl_batch.propose.decode import decode_latent, decode_weights, timing_from_dataset
 from ordirl_batch.propose.export import (
     check_writable,
     controller_layout,
@@ -80,13 +81,15 @@ def propose(campaign_dir: str | Path, config: ProposeConfig | None = None) -> Pr
         batch = _select(fitted.reward, box, _kappa_rule(config, Z[y >= 0], box), config)
         region = None
     else:
-        batch, region = select_top_batch(fitted.reward, box, Z[y >= 0], y[y >= 0], config.n,
-                                         seed=config.seed, options=config.top)
+        batch, region, W_picked = _select_top(fitted, df, box, config)
     # Every proposal's probability of the top tier, under the fitted model (no believed labels).
     top = p_top(fitted.reward, batch.Z)
     lambda_ = config.lambda_ if config.mode == "explore" else None
-    decoded = decode_latent(batch.Z, fitted.decode, manifest.n_basis, manifest.n_dofs, timing,
-                            limits)
+    if region is None:
+        decoded = decode_latent(batch.Z, fitted.decode, manifest.n_basis, manifest.n_dofs,
+                                timing, limits)
+    else:  # elite mixtures go out as their own weights, trust-region points decoded
+        decoded = decode_weights(W_picked, manifest.n_basis, manifest.n_dofs, timing, limits)
     plans = make_executable(new_ids, decoded.W, manifest, df, timing, limits, config.execution)
     mode = config.mode
     records, summaries, entries = [], [], []
@@ -139,6 +142,24 @@ def propose(campaign_dir: str | Path, config: ProposeConfig | None = None) -> Pr
                          proposals=tuple(summaries), limits_source=limits.source,
                          elapsed_s=time.perf_counter() - t0,
                          labels_template=folder / "labels_template.csv")
+
+
+def _select_top(fitted: Any, df: Any, box: SearchBox, config: ProposeConfig):
+    """Modes top / best: elite mixtures (projected into the latent space) and trust-region points,
+    scored by the probability of the top tier; returns the batch, the region and the weights."""
+    Z, y = np.asarray(fitted.Z, dtype=np.float64), np.asarray(fitted.y)
+    lab = y >= 0
+    W = np.asarray(df["weights"].to_numpy(), dtype=np.float64).reshape(df.height, -1)
+    mu, _ = fitted.reward.predict(Z[lab])
+    rng = np.random.default_rng([config.seed, 10])
+    W_mix = elite_mixtures(W[lab], y[lab], mu, config.top.n_mixtures, rng)
+    Z_mix = fitted.gplvm.project(W_mix) if fitted.gplvm is not None else W_mix
+    batch, region, index = select_top_batch(fitted.reward, box, Z[lab], y[lab], config.n,
+                                            seed=config.seed, options=config.top, extra=Z_mix)
+    from_mix = index < W_mix.shape[0]
+    W_out = fitted.decode(batch.Z)[0]
+    W_out[from_mix] = W_mix[index[from_mix]]
+    return batch, region, W_out
 
 
 def _select(model: Any, box: SearchBox, rule: KappaRule, config: ProposeConfig):

@@ -1,0 +1,42 @@
+"""The campaign benchmark (benchmarks/campaign.py) end to end on its smallest budget: every method
+runs its batches through ingest / fit / propose (or its own batch) / execute and grade / ingest."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+
+
+def test_campaign_benchmark_quick_run(tmp_path):
+    from benchmarks.campaign import main
+    from benchmarks.campaign_families import ProjectileFamily
+
+    methods = ["top", "explore", "random", "elite", "cem", "qeubo"]
+    payload = main(["--family", "projectile", "--quick", "--seeds", "1", "--first-seed", "3",
+                    "--out", str(tmp_path), "--no-plots", "--methods", ",".join(methods),
+                    "--default-mode", "top"])
+    saved = json.loads((tmp_path / "campaign_projectile.json").read_text())
+    assert saved["summary"].keys() == payload["summary"].keys() == set(methods)
+    (run,) = saved["runs"]
+    family = ProjectileFamily(3)
+    for m in methods:
+        rows = run["methods"][m]["rows"]
+        assert [r["iteration"] for r in rows] == [1, 2]
+        best = run["demos"]["best"]
+        for r in rows:
+            assert len(r["rewards"]) == len(r["tiers"]) == 5
+            best = max(best, max(r["rewards"]))
+            assert r["best_so_far"] == best
+            assert r["regret"] == family.optimum - best
+            assert r["batch_mean"] == np.mean(r["rewards"])
+            assert r["top_share"] == np.mean(np.array(r["tiers"]) == 2)
+            # The teacher's tier is Eq. (10) of the reward (tier scale: tier k is [k - .5, k + .5)).
+            expect = np.clip(np.floor(np.array(r["rewards"]) + 0.5), 0, 2)
+            np.testing.assert_array_equal(r["tiers"], expect)
+    # The model's error after the batches is scored for explore and random, on the same points.
+    for m in ("explore", "random"):
+        assert np.isfinite(run["methods"][m]["model_mse"]) and run["methods"][m]["model_mse"] >= 0
+    mean, half = saved["summary"]["elite"]["batch_mean"][0]
+    assert mean == run["methods"]["elite"]["rows"][0]["batch_mean"] and half == 0.0
+    assert saved["targets"]["default"] == "top"
