@@ -68,11 +68,10 @@ def _ingest_config(family):
 
 
 def _propose(campaign: Path, mode: str, seed: int, iteration: int, quick: bool) -> list[Path]:
+    from ordirl_batch.acquisition.top_tier import TopTierOptions
     from ordirl_batch.acquisition.ucb import UcbOptions
     from ordirl_batch.propose.config import ProposeConfig
     from ordirl_batch.propose.stage import propose
-
-    from ordirl_batch.acquisition.top_tier import TopTierOptions
 
     ucb = UcbOptions(n_candidates=256, n_starts=1, maxiter=10) if quick else UcbOptions()
     mode, _, opts = mode.partition(":")  # "top:separation=0.2;criterion=mean" (tuning variants)
