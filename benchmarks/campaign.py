@@ -75,9 +75,9 @@ def _propose(campaign: Path, mode: str, seed: int, iteration: int, quick: bool) 
 
     ucb = UcbOptions(n_candidates=256, n_starts=1, maxiter=10) if quick else UcbOptions()
     mode, _, opts = mode.partition(":")  # "top:separation=0.2;criterion=mean" (tuning variants)
-    kw = {k: (v if k == "criterion" else float(v))
+    kw = {k: v if k == "criterion" else int(v) if k.startswith("n_") else float(v)
           for k, v in (item.split("=") for item in opts.split(";") if item)}
-    top = TopTierOptions(n_candidates=512 if quick else 4096, **kw)
+    top = TopTierOptions(**({"n_candidates": 512} if quick else {}) | kw)
     report = propose(campaign, ProposeConfig(mode=mode, n=BATCH, seed=seed * 1000 + iteration,
                                              progress=False, ucb=ucb, top=top))
     return sorted(report.directory.glob("*.mcap"))
@@ -123,7 +123,7 @@ def run_method(method: str, base: Path, work: Path, family, seed: int, iteration
     t0 = time.perf_counter()
     rows, best = [], demo_best
     for it in range(1, iterations + 1):
-        if it > 1 and method not in ("random", "elite", "cem"):
+        if it > 1 and method not in BASELINES:
             fit_campaign(camp, _fit_config(family, seed, quick))
         if method in BASELINES:
             files = baseline_batch(method, camp, BATCH, seed, it, camp / "candidates" / f"{it:03d}",

@@ -8,7 +8,8 @@ the same execution and ``ingest`` take:
 * ``cem``: the cross-entropy method on the ProMP weights: a diagonal Gaussian fitted to the best
   tier's weights, with a variance floor of 5% of the campaign's per-weight variance (the noisy
   CEM of Szita and Lorincz 2006, so that one elite does not collapse it), sampled;
-* ``qeubo``: BoTorch's ``PairwiseGP`` on the latent points with all pairs of different tiers,
+* ``qeubo``: BoTorch's ``PairwiseGP`` on the latent points (the campaign's fixed latent space,
+  new episodes projected into it) with all pairs of different tiers,
   its batch chosen by ``qExpectedUtilityOfBestOption`` (q = 5) with ``optimize_acqf`` over the
   same latent search box.
 
@@ -73,14 +74,21 @@ def cem_weights(campaign_dir: Path, n: int, rng: np.random.Generator) -> np.ndar
 
 
 def _latent(campaign_dir: Path):
+    """The saved model, the search box of its latent points, and the latent points and tiers of
+    every episode now in the dataset (the fixed latent space: new episodes projected into it,
+    as ``fit`` does, without fitting a reward)."""
+    from ordirl_batch.model.latent import latent_space
     from ordirl_batch.model.stage import load_model
 
     fitted = load_model(campaign_dir)
-    return fitted, SearchBox.from_points(fitted.Z)
+    _, df, W, y = _dataset(campaign_dir)
+    _, Z, _ = latent_space(Campaign(campaign_dir).model_dir, df["episode_id"].to_list(), W,
+                           fitted.latent_dim, 0, 0)
+    return fitted, SearchBox.from_points(fitted.Z), Z, y
 
 
 def random_weights(campaign_dir: Path, n: int, rng: np.random.Generator) -> np.ndarray:
-    fitted, box = _latent(campaign_dir)
+    fitted, box, _, _ = _latent(campaign_dir)
     Z = rng.uniform(box.lower, box.upper, size=(n, box.dim))
     return fitted.decode(Z)[0]
 
@@ -93,9 +101,9 @@ def qeubo_weights(campaign_dir: Path, n: int, seed: int, quick: bool = False) ->
 
     from ordirl_batch.baselines.pairwise import PairwisePeer
 
-    fitted, box = _latent(campaign_dir)
-    keep = fitted.y >= 0
-    peer = PairwisePeer(seed).fit(fitted.Z[keep], fitted.y[keep])
+    fitted, box, Z, y = _latent(campaign_dir)
+    keep = y >= 0
+    peer = PairwisePeer(seed).fit(Z[keep], y[keep])
     torch.manual_seed(seed)
     acq = qExpectedUtilityOfBestOption(
         pref_model=peer.model_,

@@ -18,8 +18,9 @@ def demo(
     seed: Annotated[int, typer.Option("--seed", help="Seeds fit, proposals, teacher.")] = 0,
     campaign: Annotated[Path, typer.Option("--campaign", help="New campaign folder.")] = Path(
         "demo_campaign"),
-    mode: Annotated[str, typer.Option("--mode", help="exploit (kappa = 2) or explore (Eq. 8).")
-                    ] = "exploit",
+    mode: Annotated[str, typer.Option("--mode", help="top (probability of the top tier near the "
+                                                     "best episodes), best, exploit (kappa = 2) "
+                                                     "or explore (Eq. 8).")] = "top",
     n: Annotated[int, typer.Option("--n", help="Proposals per batch.")] = 5,
     noise_var: Annotated[float, typer.Option("--noise-var", help="Teacher noise variance "
                                              "(Sec. IV-D).")] = 0.0,

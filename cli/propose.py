@@ -16,6 +16,7 @@ Mode = Annotated[str, typer.Option(
                    "(use with --n 1); exploit: UCB with kappa = 2; explore: UCB with the "
                    "variable kappa of Eq. 8.")]
 Kappa = Annotated[float | None, typer.Option("--kappa", help="A fixed kappa (with exploit).")]
+MODE_HELP_DEFAULT = "top"  # = propose.config.DEFAULT_MODE (not imported: --help stays torch-free)
 LAMBDA_HELP_DEFAULT = 0.1  # = propose.config.DEFAULT_LAMBDA (not imported: --help stays torch-free)
 Lambda = Annotated[float | None, typer.Option(
     "--lambda", help="Eq. 8 interval width, share of the search box span (explore only; "
@@ -49,7 +50,7 @@ START_TOLERANCE_HELP_DEFAULT = 0.05  # = propose.preflight.DEFAULT_START_TOLERAN
 
 
 @handles_errors
-def propose_command(campaign: CampaignDir = Path("campaign"), mode: Mode = "exploit",
+def propose_command(campaign: CampaignDir = Path("campaign"), mode: Mode = MODE_HELP_DEFAULT,
                     kappa: Kappa = None, lambda_: Lambda = None, n: N = 5, seed: Seed = 0,
                     urdf: Urdf = None, controller_topic: ControllerTopic = None,
                     strict_limits: StrictLimits = False, max_velocity: MaxVelocity = None,
@@ -91,9 +92,11 @@ def propose_command(campaign: CampaignDir = Path("campaign"), mode: Mode = "expl
     for p in report.proposals:
         z = ", ".join(f"{v:+.3f}" for v in p.z)
         flag = "  clipped" if p.clipped else ""
+        scores = (f"kappa={p.kappa:.2f}  ucb={p.ucb:.3f}  " if report.mode in ("exploit", "explore")
+                  else "")
+        top = "" if p.p_top is None else f"  p(top tier)={p.p_top:.2f}"
         out.print(f"  {p.episode_id}  z=({z})  mu={p.mu:.3f}  sigma={p.sigma:.3f}  "
-                  f"kappa={p.kappa:.2f}  ucb={p.ucb:.3f}  likely {p.believed_tier}{flag}",
-                  soft_wrap=True)
+                  f"{scores}likely {p.believed_tier}{top}{flag}", soft_wrap=True)
     out.print("pre-flight (peak per joint, share of its limit; ! within 10% of it):",
               soft_wrap=True)
     for p in report.proposals:

@@ -1,7 +1,7 @@
 """``ordirl demo``: a whole simulated campaign, closed loop (Sec. IV-C, Table II).
 
 From the shipped sample logs: ingest the demonstrations, then per iteration fit the model,
-propose a batch (UCB, exploit kappa = 2 by default), execute it on the simulated arm, let the
+propose a batch (``propose``'s default mode, ``top``), execute it on the simulated arm, let the
 simulated teacher label it, and ingest the executions. The result is the Table II analogue: the
 mean tier +- std of each iteration (iteration 0: the demonstrations) with the hidden true reward
 beside it, and the Rerun recording of the campaign.
@@ -48,7 +48,8 @@ class DemoRunConfig:
         iterations: proposal batches to run (Table II has 4).
         seed: seeds the fit, the proposals and the teacher's noise.
         n: proposals per batch (Sec. IV-C: 5).
-        mode: ``exploit`` (kappa = 2) or ``explore`` (Eq. 8).
+        mode: a ``propose`` mode: ``top`` (the default), ``best``, ``exploit`` (kappa = 2) or
+            ``explore`` (Eq. 8).
         logs: folder of demonstrations with ``labels.csv`` and ``truth.csv``.
         teacher: how the simulated teacher grades executions.
         fit_options, propose_options: extra fields of ``FitConfig`` / ``ProposeConfig`` (a
@@ -61,7 +62,7 @@ class DemoRunConfig:
     iterations: int = 4
     seed: int = 0
     n: int = 5
-    mode: str = "exploit"
+    mode: str = "top"  # = propose.config.DEFAULT_MODE, the best-measured mode
     logs: Path = SAMPLE_LOGS
     teacher: Teacher = field(default_factory=Teacher)
     fit_options: Mapping[str, Any] = field(default_factory=dict)

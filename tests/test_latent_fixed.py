@@ -9,6 +9,7 @@ import numpy as np
 
 from ordirl_batch.campaign import Campaign
 from ordirl_batch.model.gplvm import GPLVM
+from ordirl_batch.model.latent import PROJECT_MAX_ITER
 from ordirl_batch.model.stage import FitConfig, fit_campaign, load_model
 from ordirl_batch.schemas import validate
 from tests.fixtures.model import FAST_FIT
@@ -60,7 +61,8 @@ def test_second_fit_keeps_the_latent_space_and_projects_new_episodes(sample_camp
     np.testing.assert_array_equal(second.gplvm.Z, first.gplvm.Z)
     # The new episodes got the projection of their weights into the first GPLVM.
     _, W = _weights(part)
-    np.testing.assert_allclose(second.Z[10:], first.gplvm.project(W[10:]), atol=1e-8)
+    np.testing.assert_allclose(second.Z[10:], first.gplvm.project(W[10:], PROJECT_MAX_ITER),
+                               atol=1e-8)
     # Asked to refit, the GPLVM is trained on all 14.
     fit_campaign(part, FitConfig(latent_dim=2, refit_latent=True, **FAST_FIT))
     meta = json.loads((Campaign(part).model_dir / "metadata.json").read_text())

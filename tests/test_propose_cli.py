@@ -140,6 +140,15 @@ def test_bad_options_are_one_line_errors(loop, tmp_path):
     assert digest(root / "proposals") == before
 
 
+def test_cli_and_demo_default_mode_is_the_proposes_default():
+    from cli.propose import MODE_HELP_DEFAULT
+    from ordirl_batch.demo import DemoRunConfig
+    from ordirl_batch.propose.config import DEFAULT_MODE, ProposeConfig
+
+    assert MODE_HELP_DEFAULT == DEFAULT_MODE == ProposeConfig().mode
+    assert DemoRunConfig.__dataclass_fields__["mode"].default == DEFAULT_MODE
+
+
 def test_help_states_the_lambda_default():
     from cli.propose import LAMBDA_HELP_DEFAULT
 

@@ -29,9 +29,11 @@ from ordirl_batch.acquisition.batch import BatchPick, BatchResult
 from ordirl_batch.acquisition.box import SearchBox
 from ordirl_batch.errors import InputDataError
 
-# Chosen on the campaign benchmark's tuning seeds (100..), not the reported ones (0..9).
+# Chosen on the campaign benchmark's tuning seeds (100, 101), not the reported ones (0..9):
+# separation 0.2 against 0.5 (mean batch reward over 5 batches, seed 100: via 1.81 / 1.82, fold
+# 2.36 / 2.27, projectile 0.70 / 0.57, and seed 101 0.79 / 0.75).
 DEFAULT_RADIUS = 1.0  # trust region margin around the best episodes, in reward lengthscales
-DEFAULT_SEPARATION = 0.5  # smallest distance between two picks, in reward lengthscales
+DEFAULT_SEPARATION = 0.2  # smallest distance between two picks, in reward lengthscales
 DEFAULT_MIXTURES = 256  # candidates from mixtures of the elites' weights (mixtures.py)
 
 
@@ -53,7 +55,7 @@ class TopTierOptions:
     def __post_init__(self) -> None:
         if self.criterion not in CRITERIA:
             raise InputDataError(f"criterion must be one of {CRITERIA}, got {self.criterion!r}")
-        if (self.n_candidates < 1 or not self.radius > 0 or not self.separation >= 0
+        if (self.n_candidates < 0 or not self.radius > 0 or not self.separation >= 0
                 or self.n_mixtures < 0):
             raise InputDataError(f"bad top-tier options: n_candidates={self.n_candidates}, "
                                  f"radius={self.radius}, separation={self.separation}")
@@ -107,11 +109,16 @@ def select_top_batch(model, box: SearchBox, Z: np.ndarray, y: np.ndarray, n: int
                              f"{Z.shape[0]} points, {y.shape[0]} labels")
     ls = lengthscales(model, box.dim, box)
     region = trust_region(box, Z[y == y.max()], ls, options.radius)
-    m = 1 << int(np.ceil(np.log2(max(options.n_candidates, 2))))
-    sobol = torch.quasirandom.SobolEngine(region.dim, scramble=True, seed=int(seed) % (1 << 62))
-    C = region.from_unit(sobol.draw(m, dtype=torch.float64).numpy())
+    C = np.zeros((0, box.dim))
+    if options.n_candidates > 0:
+        m = 1 << int(np.ceil(np.log2(max(options.n_candidates, 2))))
+        sobol = torch.quasirandom.SobolEngine(region.dim, scramble=True,
+                                              seed=int(seed) % (1 << 62))
+        C = region.from_unit(sobol.draw(m, dtype=torch.float64).numpy())
     if extra is not None and len(extra):
         C = np.vstack([np.asarray(extra, dtype=np.float64).reshape(-1, box.dim), C])
+    if C.shape[0] == 0:
+        raise InputDataError("top-tier batch: no candidates (n_candidates = 0 and no mixtures)")
     mean, var = model.predict(C)
     score = p_top(model, C) if options.criterion == "p_top" else mean
     free = np.ones(C.shape[0], dtype=bool)

@@ -20,7 +20,7 @@ import numpy as np
 
 from ordirl_batch.model.gplvm import GPLVM
 
-PROJECT_MAX_ITER = 100
+PROJECT_MAX_ITER = 60
 
 
 def _previous(model_dir: Path) -> tuple[GPLVM, list[str], np.ndarray] | None:

@@ -26,6 +26,9 @@ DEFAULT_LAMBDA = 0.1
 # for ``--n 1``, the one trajectory the model believes best, after a campaign.
 MODES = ("exploit", "explore", "top", "best")
 UCB_MODES = ("exploit", "explore")
+# The default: the best-measured mode of the campaign benchmark (benchmarks/campaign.py), chosen
+# on its tuning seeds 100-101 and reported on seeds 0-9 (benchmarks/RESULTS.md, "Campaigns").
+DEFAULT_MODE = "top"
 
 
 @dataclass(frozen=True)
@@ -49,7 +52,7 @@ class ProposeConfig:
             (``propose.motion.ExecutionOptions``).
     """
 
-    mode: str = "exploit"
+    mode: str = DEFAULT_MODE
     kappa: float | None = None
     lambda_: float = DEFAULT_LAMBDA
     n: int = DEFAULT_BATCH_SIZE

@@ -1,0 +1,59 @@
+"""The campaign benchmark's tables for ``benchmarks/RESULTS.md``, from the JSON files it wrote.
+
+    .venv/bin/python benchmarks/campaign_table.py [benchmarks/results/campaign_*.json]
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+RESULTS = Path(__file__).resolve().parent / "results"
+
+
+def _ci(v, digits: int = 2) -> str:
+    return f"{v[0]:.{digits}f} ± {v[1]:.{digits}f}"
+
+
+def table(path: Path) -> str:
+    d = json.loads(path.read_text())
+    s, its = d["summary"], d["iterations"]
+    seeds = d["seeds"]
+    lines = [f"**{d['family']}**: {len(seeds)} seeds ({seeds[0]}..{seeds[-1]}), {d['n_demos']} "
+             f"demos, {its} batches of {d['batch']}, commit `{(d.get('git_commit') or '?')[:7]}`, "
+             f"{d['elapsed_s'] / 60:.0f} min", "",
+             "| method | " + " | ".join(f"batch mean it {i}" for i in range(1, its + 1))
+             + " | total | best so far | regret | top share (last) | model MSE |",
+             "|---" * (its + 6) + "|"]
+    for m, per in s.items():
+        mse = "-" if per["model_mse"] is None else _ci(per["model_mse"], 3)
+        lines.append(f"| {m} | " + " | ".join(_ci(v) for v in per["batch_mean"])
+                     + f" | {_ci(per['total'])} | {_ci(per['best_so_far'][-1])} | "
+                     f"{_ci(per['regret'][-1])} | {per['top_share'][-1][0]:.0%} | {mse} |")
+    t = d.get("targets")
+    if t:
+        lines += ["", f"Targets for `{t['default']}`: at least every baseline at every iteration: "
+                  + ", ".join(f"{m} {'yes' if ok else 'NO'}"
+                              for m, ok in t["beats_every_baseline_every_iteration"].items())
+                  + "; total above with disjoint 95% intervals: "
+                  + ", ".join(f"{m} {'yes' if ok else 'no'}"
+                              for m, ok in t["total_above_with_disjoint_ci"].items())
+                  + f"; no regression: {'yes' if t['no_regression'] else 'NO'}"
+                  + ("" if "explore_mse_below_random" not in t else
+                     f"; explore's model MSE below random's: "
+                     f"{'yes' if t['explore_mse_below_random'] else 'NO'}")
+                  + f"; runs with a 5/5 top-tier batch by iteration 3: {t['runs_full_by_3']}/"
+                  f"{len(t['first_full_batch'])} (first such iteration per run: "
+                  f"{t['first_full_batch']})."]
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> None:
+    paths = [Path(p) for p in (argv if argv is not None else sys.argv[1:])] or sorted(
+        RESULTS.glob("campaign_*.json"))
+    print("\n\n".join(table(p) for p in paths))
+
+
+if __name__ == "__main__":
+    main()
