@@ -29,10 +29,13 @@ from ordirl_batch.acquisition.batch import BatchPick, BatchResult
 from ordirl_batch.acquisition.box import SearchBox
 from ordirl_batch.errors import InputDataError
 
-# Chosen on the campaign benchmark's tuning seeds (100, 101), not the reported ones (0..9):
-# separation 0.2 against 0.5 (mean batch reward over 5 batches, seed 100: via 1.81 / 1.82, fold
-# 2.36 / 2.27, projectile 0.70 / 0.57, and seed 101 0.79 / 0.75).
-DEFAULT_RADIUS = 1.0  # trust region margin around the best episodes, in reward lengthscales
+# Chosen on the campaign benchmark's tuning seeds (100, 101), not the reported ones (0..9); mean
+# batch reward over 5 batches. Separation 0.2 against 0.5 (radius 1): seed 100 via 1.81 / 1.82,
+# fold 2.36 / 2.27, projectile 0.70 / 0.57; seed 101 projectile 0.79 / 0.75. Radius 0.25
+# against 1 (separation 0.2): projectile seed 100 0.70 / 0.70, seed 101 1.29 / 0.79 (with one
+# top-tier demo, wide-region points of high variance outscored that demo's neighbourhood); via and
+# fold were not re-run at 0.25 for lack of compute.
+DEFAULT_RADIUS = 0.25  # trust region margin around the best episodes, in reward lengthscales
 DEFAULT_SEPARATION = 0.2  # smallest distance between two picks, in reward lengthscales
 DEFAULT_MIXTURES = 256  # candidates from mixtures of the elites' weights (mixtures.py)
 
