@@ -1,7 +1,8 @@
-"""Sec. IV-C and Table II on the simulated arm: closed-loop exploit campaigns over many seeds.
+"""Sec. IV-C and Table II on the simulated arm: closed-loop campaigns over many seeds.
 
 Per seed ``s``: 20 fresh simulated demonstrations (``ordirl sim demos --seed s``), then a
-4-iteration campaign (``run_demo``: ingest, fit, propose 5 with kappa = 2, execute on the arm,
+4-iteration campaign (``run_demo``: ingest, fit, propose 5 with ``--mode`` (default ``exploit``,
+kappa = 2, the paper's; ``top`` is ``propose``'s default since issue 10), execute on the arm,
 the teacher labels, ingest ...). Over the seeds, per iteration: mean tier and true reward (mean
 of the runs' batch means, with a 95% interval), and the share of runs whose whole batch reached
 the top tier; the first iteration at which each run got 5/5, and its median.
@@ -32,13 +33,13 @@ from ordirl_batch.sim.demos import DemoConfig, make_demos
 PAPER = ["0.85 ± 0.73", "1.20 ± 0.40", "1.40 ± 0.80", "1.60 ± 0.49", "2.00 (5/5)"]
 
 
-def one_run(seed: int, iterations: int, work: Path, quick: bool) -> dict:
+def one_run(seed: int, iterations: int, work: Path, quick: bool, mode: str = "exploit") -> dict:
     logs = work / f"logs_{seed}"
     make_demos(DemoConfig(n=20, seed=seed), logs)
     t0 = time.perf_counter()
     report = run_demo(work / f"campaign_{seed}",
                       DemoRunConfig(iterations=iterations, seed=seed, logs=logs, recording=False,
-                                    quick=quick))
+                                    quick=quick, mode=mode))
     rows = [{"iteration": r.iteration, "n": r.n, "mean_tier": r.mean_tier,
              "std_tier": r.std_tier, "mean_reward": r.mean_reward, "n_top": r.n_top}
             for r in report.rows]
@@ -49,13 +50,14 @@ def one_run(seed: int, iterations: int, work: Path, quick: bool) -> dict:
 
 def main(argv: Sequence[str] | None = None) -> dict:
     args = parse_args(__doc__.splitlines()[0], default_seeds=10, argv=argv,
-                      extra={"--iterations": {"type": int, "default": 4}})
+                      extra={"--iterations": {"type": int, "default": 4},
+                             "--mode": {"default": "exploit", "help": "propose mode"}})
     setup_numerics()
     iterations = 1 if args.quick else args.iterations
     runs = []
     with tempfile.TemporaryDirectory(prefix="ordirl_robot_") as tmp:
         for seed in range(args.seeds):
-            run = one_run(seed, iterations, Path(tmp), args.quick)
+            run = one_run(seed, iterations, Path(tmp), args.quick, args.mode)
             runs.append(run)
             last = run["rows"][-1]
             print(f"seed {seed}: tiers per iteration "
@@ -73,7 +75,7 @@ def main(argv: Sequence[str] | None = None) -> dict:
                       "-" if full is None else f"{full:.0%}", PAPER[it] if it < len(PAPER) else ""])
         summary.append({"iteration": it, "mean_tier": mt, "ci95_tier": ht, "mean_reward": mr,
                         "ci95_reward": hr, "share_full_batch": full})
-    print_table(f"Table II analogue over {len(runs)} runs (exploit, kappa = 2; tiers 0..2; true "
+    print_table(f"Table II analogue over {len(runs)} runs ({args.mode}; tiers 0..2; true "
                 "reward in tier units, top tier above 2)",
                 ["iter", "mean tier (95% CI)", "true reward (95% CI)", "runs with 5/5",
                  "paper (1 run)"], table)
