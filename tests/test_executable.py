@@ -74,7 +74,7 @@ def test_msgdef_is_ros2_trajectory_msgs_by_its_type_hash():
 def proposed(fitted_campaign_template, tmp_path_factory):
     """One batch of 2 on the sample campaign, default limits."""
     root = campaign_copy(fitted_campaign_template, tmp_path_factory.mktemp("exe"), "camp")
-    report = propose(root, ProposeConfig(seed=2, **FAST))
+    report = propose(root, ProposeConfig(mode="exploit", seed=2, **FAST))
     return root, report
 
 

@@ -30,7 +30,7 @@ def test_proposals_are_the_decoded_latent_points_clipped_to_the_data_range(fresh
     camp = Campaign(fresh_campaign)
     manifest, df = camp.read_manifest(), camp.read_dataset()
     fitted = load_model(fresh_campaign)
-    report = propose(fresh_campaign, ProposeConfig(seed=3, **FAST))
+    report = propose(fresh_campaign, ProposeConfig(mode="exploit", seed=3, **FAST))
     assert report.iteration == 1 and camp.read_manifest().iteration == 1
     lo = np.asarray(df["pos_min"].to_list()).min(0)
     hi = np.asarray(df["pos_max"].to_list()).max(0)
