@@ -74,16 +74,22 @@ def test_first_batch_files_records_and_iteration(loop):
     assert loop["manifest_after_first"].iteration == 1
     manifest = json.loads((it1 / "manifest.json").read_text())
     validate(manifest, "proposals")
-    assert manifest["iteration"] == 1 and manifest["mode"] == "exploit"
-    assert manifest["kappa"] == 2.0 and manifest["timing"]["rate_hz"] == pytest.approx(100.0)
+    # The default mode: the probability of the top tier in the best episodes' trust region.
+    assert manifest["iteration"] == 1 and manifest["mode"] == "top"
+    assert manifest["kappa"] is None and manifest["lambda"] is None
+    assert manifest["timing"]["rate_hz"] == pytest.approx(100.0)
+    box, region = manifest["search_box"], manifest["trust_region"]
+    assert all(b <= r for b, r in zip(box["lower"], region["lower"], strict=True))
+    assert all(r <= b for b, r in zip(box["upper"], region["upper"], strict=True))
     for entry in manifest["proposals"]:
         ep = read_episode(it1 / entry["file"])
         assert ep.topic == "/joint_states"
         rec = parse_proposal_record(ep.metadata[PROPOSAL_METADATA])
         assert rec.iteration == 1 and rec.episode_id == entry["episode_id"]
-        assert list(rec.z) == entry["z"] and rec.kappa == 2.0
+        assert list(rec.z) == entry["z"] and rec.kappa == 0.0 and rec.mode == "top"
         assert rec.model_hash == manifest["model_hash"]
-        assert rec.ucb == pytest.approx(rec.mu + rec.kappa * rec.sigma)
+        assert rec.ucb == rec.mu and 0 <= rec.p_top == entry["p_top"] <= 1
+        assert "p(top tier)" in loop["first"].stdout
 
 
 def test_ingest_of_the_executed_proposals_sets_their_iteration(loop):
