@@ -49,7 +49,7 @@ def ingest_command(
     progress: Annotated[bool, typer.Option(help="progress bar on stderr.")] = True,
     engine: Annotated[str, typer.Option(
         help="where files are read: local (a process pool of --workers) or ray (Ray tasks; "
-             "needs pip install 'ordirl-batch[ray]').")] = "local",
+             "needs pip install 'ordirl-batch\\[ray]').")] = "local",
     ray_address: Annotated[str | None, typer.Option(
         "--ray-address", help="an existing Ray cluster (e.g. ray://head:10001 or auto) for "
                               "--engine ray; default: start a local Ray with this machine's "
