@@ -54,8 +54,8 @@ from mcap.reader import make_reader  # noqa: E402
 from mcap_ros2.decoder import DecoderFactory  # noqa: E402
 from typer.testing import CliRunner  # noqa: E402
 
-from cli.main import app  # noqa: E402
 from ordirl_batch import promp  # noqa: E402
+from ordirl_batch.cli.main import app  # noqa: E402
 from ordirl_batch.io.mcap_writer import write_episode  # noqa: E402
 
 JOINTS = tuple(f"lbr_iiwa_joint_{i}" for i in range(1, 8))

@@ -163,7 +163,7 @@ def part_timing(sizes=(20, 100, 500)) -> dict:
                     raise SystemExit(f"propose failed: {res.stderr}")
                 row[mode] = {"wall_s": wall, "cpu_s": cpu}
             wall, cpu, _ = _timed([sys.executable, "-c",
-                                   "import cli.main, ordirl_batch.propose.stage, "
+                                   "import ordirl_batch.cli.main, ordirl_batch.propose.stage, "
                                    "ordirl_batch.model.stage"])
             row["imports"] = {"wall_s": wall, "cpu_s": cpu}
             out[n] = row

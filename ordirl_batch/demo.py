@@ -28,7 +28,11 @@ from ordirl_batch.sim.fold_task import FoldTask
 from ordirl_batch.sim.rollout import LABELS_FILE, TRUTH_FILE
 from ordirl_batch.sim.teacher import Teacher
 
-SAMPLE_LOGS = Path(__file__).resolve().parent.parent / "sample_logs"
+# The shipped sample logs: package data in a wheel (ordirl_batch/sample_logs), the repo's
+# sample_logs/ in a checkout or an editable install.
+_HERE = Path(__file__).resolve().parent
+SAMPLE_LOGS = next((p for p in (_HERE / "sample_logs", _HERE.parent / "sample_logs")
+                    if p.is_dir()), _HERE.parent / "sample_logs")
 # The loop refits every iteration; the k-fold check is a diagnostic it does not need.
 LOOP_FIT_OPTIONS: dict[str, Any] = {"k_folds": 0}
 # ``quick``: one start of the hyperparameter fit and a lighter UCB search (smoke runs, tests).

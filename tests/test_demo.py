@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from cli.main import app
+from ordirl_batch.cli.main import app
 from ordirl_batch.demo import TABLE_FILE, DemoRunConfig, IterationRow, run_demo
 from ordirl_batch.errors import CampaignError, InputDataError
 

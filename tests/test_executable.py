@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from cli.main import app
 from ordirl_batch import promp
 from ordirl_batch.campaign import Campaign, Manifest, TopicLayout
+from ordirl_batch.cli.main import app
 from ordirl_batch.constants import (
     DEFAULT_CONTROLLER_TOPIC,
     JOINT_STATE_SCHEMA,

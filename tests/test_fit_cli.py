@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from typer.testing import CliRunner
 
-from cli.main import app
 from ordirl_batch.campaign import Campaign
+from ordirl_batch.cli.main import app
 
 
 def test_fit_command_prints_the_report_and_saves_the_model(sample_campaign):

@@ -13,7 +13,7 @@ import pytest
 from mcap.reader import make_reader
 from typer.testing import CliRunner
 
-from cli.main import app
+from ordirl_batch.cli.main import app
 from tests.fixtures.ingest import motion, snapshot, write_labels
 
 runner = CliRunner()

@@ -14,8 +14,8 @@ import polars as pl
 import pytest
 from typer.testing import CliRunner
 
-from cli.main import app
 from ordirl_batch import promp
+from ordirl_batch.cli.main import app
 from ordirl_batch.ingest.checks import REL_RMSE_WARN, basis_needed, relative_error
 from tests.fixtures.ingest import motion, snapshot, write_labels
 from tests.fixtures.rosbag2 import Stream

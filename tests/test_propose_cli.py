@@ -9,8 +9,8 @@ import json
 import pytest
 from typer.testing import CliRunner
 
-from cli.main import app
 from ordirl_batch.campaign import Campaign
+from ordirl_batch.cli.main import app
 from ordirl_batch.constants import PROPOSAL_METADATA
 from ordirl_batch.io.mcap_reader import read_episode
 from ordirl_batch.propose.config import DEFAULT_LAMBDA
@@ -147,7 +147,7 @@ def test_bad_options_are_one_line_errors(loop, tmp_path):
 
 
 def test_cli_and_demo_default_mode_is_the_proposes_default():
-    from cli.propose import MODE_HELP_DEFAULT
+    from ordirl_batch.cli.propose import MODE_HELP_DEFAULT
     from ordirl_batch.demo import DemoRunConfig
     from ordirl_batch.propose.config import DEFAULT_MODE, ProposeConfig
 
@@ -156,7 +156,7 @@ def test_cli_and_demo_default_mode_is_the_proposes_default():
 
 
 def test_help_states_the_lambda_default():
-    from cli.propose import LAMBDA_HELP_DEFAULT
+    from ordirl_batch.cli.propose import LAMBDA_HELP_DEFAULT
 
     assert LAMBDA_HELP_DEFAULT == DEFAULT_LAMBDA
     res = run("propose", "--help")

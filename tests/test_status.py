@@ -9,8 +9,8 @@ import polars as pl
 import pytest
 from typer.testing import CliRunner
 
-from cli.main import app
 from ordirl_batch.campaign import Campaign
+from ordirl_batch.cli.main import app
 from ordirl_batch.ingest.config import IngestConfig
 from ordirl_batch.ingest.stage import ingest
 from ordirl_batch.status import campaign_status, table_ii

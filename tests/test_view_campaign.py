@@ -271,7 +271,7 @@ def test_episodes_ingested_after_the_fit_are_left_out_of_the_latent_space(stale_
 def test_a_bad_proposal_manifest_is_one_error_naming_file_and_field(full_campaign, copy_campaign):
     from typer.testing import CliRunner
 
-    from cli.main import app
+    from ordirl_batch.cli.main import app
 
     campaign = copy_campaign(full_campaign)
     path = campaign / "proposals" / "iter_002" / "manifest.json"
@@ -291,7 +291,7 @@ def test_a_proposal_file_outside_its_batch_folder_is_refused(full_campaign, copy
     """The view opens the files a manifest names: only plain files inside the batch folder."""
     from typer.testing import CliRunner
 
-    from cli.main import app
+    from ordirl_batch.cli.main import app
 
     campaign = copy_campaign(full_campaign)
     folder = campaign / "proposals" / "iter_002"

@@ -9,7 +9,7 @@ from pathlib import Path
 
 from typer.testing import CliRunner
 
-from cli.main import app
+from ordirl_batch.cli.main import app
 from tests.fixtures.ingest import snapshot
 from tests.fixtures.view import read_rrd
 

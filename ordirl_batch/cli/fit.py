@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from cli.common import handles_errors, out
+from ordirl_batch.cli.common import handles_errors, out
 from ordirl_batch.constants import DEFAULT_LATENT_DIM
 
 CampaignDir = Annotated[Path, typer.Option("--campaign", help="Campaign directory.")]

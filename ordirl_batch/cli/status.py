@@ -9,7 +9,7 @@ from typing import Annotated
 import typer
 from rich.table import Table
 
-from cli.common import handles_errors, out
+from ordirl_batch.cli.common import handles_errors, out
 
 CampaignDir = Annotated[Path, typer.Option("--campaign", help="Campaign directory.")]
 AsJson = Annotated[bool, typer.Option("--json", help="Print the status as JSON.")]

@@ -7,8 +7,14 @@ from typing import Annotated
 
 import typer
 
-from cli.common import handles_errors, out
-from cli.propose import DemoMargin, MaxAcceleration, MaxVelocity, PositionLimit, StartTolerance
+from ordirl_batch.cli.common import handles_errors, out
+from ordirl_batch.cli.propose import (
+    DemoMargin,
+    MaxAcceleration,
+    MaxVelocity,
+    PositionLimit,
+    StartTolerance,
+)
 
 File = Annotated[Path, typer.Argument(help="A proposal MCAP file.")]
 Campaign = Annotated[Path | None, typer.Option(

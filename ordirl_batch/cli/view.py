@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from cli.common import handles_errors, out, warn
+from ordirl_batch.cli.common import handles_errors, out, warn
 
 CampaignDir = Annotated[Path, typer.Option("--campaign", help="Campaign directory.")]
 OutFile = Annotated[Path | None, typer.Option(

@@ -8,7 +8,7 @@ from typing import Annotated
 import typer
 from rich.progress import Progress
 
-from cli.common import err, handles_errors, out
+from ordirl_batch.cli.common import err, handles_errors, out
 
 app = typer.Typer(help="The simulated robot (pybullet KUKA iiwa) folding a towel, and its teacher.",
                   no_args_is_help=True)

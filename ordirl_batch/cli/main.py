@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import typer
 
-from cli import check, demo, fit, ingest, propose, sim, status, view
+from ordirl_batch.cli import check, demo, fit, ingest, propose, sim, status, view
 
 app = typer.Typer(
     name="ordirl",

@@ -9,7 +9,7 @@ import typer
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
-from cli.common import err, handles_errors, out
+from ordirl_batch.cli.common import err, handles_errors, out
 
 
 @handles_errors

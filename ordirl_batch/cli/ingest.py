@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from cli.common import handles_errors, out, warn
+from ordirl_batch.cli.common import handles_errors, out, warn
 from ordirl_batch.ingest import IngestConfig, IngestReport, ingest
 from ordirl_batch.io.mcap_chunks import DEFAULT_MAX_CHUNK_BYTES
 
