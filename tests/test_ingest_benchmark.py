@@ -1,0 +1,23 @@
+"""Smoke run of benchmarks/ingest.py (--quick, local engine only): the figures it prints come
+from real runs of each contender, and the whole command's results agree across processes."""
+
+from __future__ import annotations
+
+import re
+
+from benchmarks import ingest as bench
+
+
+def test_quick_run_prints_every_figure(tmp_path, capsys):
+    bench.main(["--quick", "--no-ray", "--cache", str(tmp_path)])
+    out = capsys.readouterr().out
+    assert "40 bags, 50040 messages" in out  # 40 bags x 1,251 JointState messages, all decoded
+    for row in ("mcap-ros2-support read+decode (1 process)", "ceiling: read + decompress",
+                "ordirl ingest --engine local --workers 2"):
+        assert re.search(rf"\| {re.escape(row)}[^|]* \| [\d.]+ \| [\d,]+ \|", out), row
+    assert "identical to local (local (subprocess)): yes" in out
+    rss = re.search(r"command RSS (\d+) MiB", out)
+    assert rss and 0 < int(rss.group(1)) < 1024
+    steps = [float(x) for x in re.findall(r": ([\d.]+) ms\n", out)]
+    assert len(steps) == 6 and all(s > 0 for s in steps)
+    assert (tmp_path / "n40" / "complete").is_file()  # the bags are cached for the next run
