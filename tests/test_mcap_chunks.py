@@ -118,22 +118,24 @@ def test_lz4_chunk_that_lies_about_its_size_is_corrupt():
         decompress_chunk(data, "brotli", 10, "x.mcap")
 
 
-@pytest.mark.parametrize("compression", ["zstd", "lz4", "none"])
+@pytest.mark.parametrize("compression", ["zstd", "lz4", "none", "unchunked"])
 def test_scan_finds_what_mcaps_reader_finds(tmp_path, compression):
-    """Messages of several channels, several chunks, interleaved lengths: the same payloads,
-    log times and order as mcap's own reader."""
+    """Messages of several channels, several chunks (or none), interleaved lengths and runs of
+    one length: the same payloads, log times and order as mcap's own reader."""
     from mcap.writer import CompressionType, Writer
 
     rng = np.random.default_rng(0)
     path = tmp_path / "m.mcap"
     with open(path, "wb") as f:
-        w = Writer(f, chunk_size=4000, compression=CompressionType[compression.upper()])
+        w = Writer(f, chunk_size=4000, use_chunking=compression != "unchunked",
+                   compression=CompressionType[compression.upper()] if compression != "unchunked"
+                   else CompressionType.NONE)
         w.start("ros2", "test")
         s = w.register_schema("s", "jsonschema", b"{}")
         chans = [w.register_channel(f"/t{i}", "json", s) for i in range(3)]
-        for k in range(400):
-            c = int(rng.integers(3))
-            n = 10 if c == 0 else int(rng.integers(1, 60))  # /t0 fixed length: numpy runs
+        for k in range(600):
+            c = int(rng.integers(3)) if k < 300 else 0 if k < 450 else 1 + k % 2
+            n = 10 if c == 0 else int(rng.integers(1, 60)) if k < 450 else 12  # runs of one length
             w.add_message(chans[c], log_time=k * 7, publish_time=k, sequence=k,
                           data=bytes(rng.integers(0, 256, n, dtype=np.uint8)))
         w.add_metadata("meta", {"a": "b"})
@@ -144,7 +146,7 @@ def test_scan_finds_what_mcaps_reader_finds(tmp_path, compression):
             want.setdefault(ch.id, []).append(m)
     scan = scan_file(path)
     assert scan.complete and scan.metadata == {"meta": {"a": "b"}}
-    assert scan.n_chunks > 3 or compression == "none"
+    assert scan.n_chunks > 3 or compression == "unchunked"
     assert {c.topic for c in scan.channels.values()} == {"/t0", "/t1", "/t2"}
     for ch_id, msgs in want.items():
         block = scan.blocks[ch_id]

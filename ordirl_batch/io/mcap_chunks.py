@@ -164,8 +164,8 @@ class _Collector:
 
     def add(self, ch_id: int, piece: _Piece, chunk_size: int) -> None:
         have = self.pieces.setdefault(ch_id, [])
-        if have:
-            have[:] = [p.compact() for p in have]
+        if have:  # every piece but a channel's first is compact already
+            have[0] = have[0].compact()
             piece = piece.compact()
         elif piece.stride is not None and 2 * int(piece.lengths.sum()) < chunk_size:
             piece = piece.compact()
@@ -219,6 +219,7 @@ def scan_file(path: str | Path, keep: KeepFn | None = None, *,
             reader.run()
         except _Truncated:
             pass
+        reader.flush_loose()
         scan.blocks = reader.collector.blocks(scan)
     return scan
 
@@ -230,6 +231,18 @@ class _FileReader:
         self.keep_fn, self.limit = keep, limit
         self.kept: dict[int, bool] = {}
         self.collector = _Collector()
+        self.loose: dict[int, tuple[list[bytes], list[int]]] = {}
+
+    def flush_loose(self) -> None:
+        """Hand over the messages read outside chunks (before a chunk, and at the end, so
+        that a channel's messages stay in file order)."""
+        for ch_id, (payloads, times) in self.loose.items():
+            lengths = np.array([len(p) for p in payloads], np.int64)
+            offsets = np.zeros_like(lengths)
+            np.cumsum(lengths[:-1], out=offsets[1:])
+            self._message(ch_id, _Piece(np.frombuffer(b"".join(payloads), np.uint8), offsets,
+                                        lengths, np.array(times, np.int64)), 0)
+        self.loose = {}
 
     # --- records of the data section ---------------------------------------------------
     def _read(self, n: int) -> bytes:
@@ -253,6 +266,7 @@ class _FileReader:
                                          f"the limit of {self.limit} (--max-chunk-mb)", self.path)
                 body = self._read(length)
                 if op == Opcode.CHUNK:
+                    self.flush_loose()
                     self._chunk(body, start)
                 else:
                     self._record(op, body, start)
@@ -270,12 +284,11 @@ class _FileReader:
     def _record(self, op: int, body: bytes, where: int) -> None:
         """A Schema, Channel, Message or Metadata record (outside or inside a chunk)."""
         try:
-            if op == Opcode.MESSAGE:
+            if op == Opcode.MESSAGE:  # outside chunks: gathered, one piece per channel
                 ch_id, _, log_time, _ = _MSG.unpack_from(body, 0)
-                n = len(body) - _MSG_HEAD
-                self._message(ch_id, _Piece(np.frombuffer(body, np.uint8, offset=_MSG_HEAD),
-                                            np.zeros(1, np.int64), np.array([n], np.int64),
-                                            np.array([log_time], np.int64)), 0)
+                payloads, times = self.loose.setdefault(ch_id, ([], []))
+                payloads.append(body[_MSG_HEAD:])
+                times.append(log_time)
                 return
             stream = ReadDataStream(io.BytesIO(body))
             if op == Opcode.SCHEMA:
@@ -332,9 +345,11 @@ class _FileReader:
         self._chunk_records(raw, where)
 
     def _chunk_records(self, raw: bytes, where: int) -> None:
-        """Walk the records of a decompressed chunk; runs of equal-length messages in numpy."""
+        """Walk the records of a decompressed chunk (runs of equal-length messages located in
+        numpy), then hand each channel's messages of this chunk over as one piece."""
         n, pos = len(raw), 0
-        data = np.frombuffer(raw, np.uint8)
+        runs: dict[int, list[tuple[np.ndarray, int, np.ndarray, int]]] = {}  # starts, L, t, stride
+        singles: dict[int, tuple[list[int], list[int], list[int]]] = {}  # starts, lengths, times
         while pos < n:
             if pos + _REC.size > n:
                 raise McapInputError(f"corrupt chunk at byte {where} (a record header runs past "
@@ -352,31 +367,53 @@ class _FileReader:
                                          f"{length} bytes)", self.path)
                 pos = end
                 continue
-            stride = _REC.size + length
-            m = 1
-            if end + _REC.size <= n and _REC.unpack_from(raw, end) == (Opcode.MESSAGE, length):
-                k = (n - pos) // stride  # how many records of this length could follow
-                ops = np.ndarray((k,), np.uint8, raw, pos, (stride,))
-                lens = np.ndarray((k,), "<u8", raw, pos + 1, (stride,))
-                ok = (ops == Opcode.MESSAGE) & (lens == length)
-                m = k if ok.all() else int(np.argmin(ok))
             body = pos + _REC.size
-            first, L = body + _MSG_HEAD, length - _MSG_HEAD
+            if not (end + _REC.size <= n
+                    and _REC.unpack_from(raw, end) == (Opcode.MESSAGE, length)):
+                ch_id, _, log_time, _ = _MSG.unpack_from(raw, body)
+                s_, l_, t_ = singles.setdefault(ch_id, ([], [], []))
+                s_.append(body + _MSG_HEAD)
+                l_.append(length - _MSG_HEAD)
+                t_.append(log_time)
+                pos = end
+                continue
+            stride = _REC.size + length
+            k = (n - pos) // stride  # how many records of this length could follow
+            ops = np.ndarray((k,), np.uint8, raw, pos, (stride,))
+            lens = np.ndarray((k,), "<u8", raw, pos + 1, (stride,))
+            ok = (ops == Opcode.MESSAGE) & (lens == length)
+            m = k if ok.all() else int(np.argmin(ok))
+            starts = body + _MSG_HEAD + stride * np.arange(m, dtype=np.int64)
             ch = np.ndarray((m,), "<u2", raw, body, (stride,))
             log_time = np.ndarray((m,), "<u8", raw, body + 6, (stride,)).astype(np.int64)
-            if m == 1 or (ch == ch[0]).all():  # one channel: a strided view of the chunk
-                self._message(int(ch[0]), _Piece(
-                    data, first + stride * np.arange(m, dtype=np.int64),
-                    np.full(m, L, dtype=np.int64), log_time, stride), n)
-            else:
-                rows = np.ndarray((m, L), np.uint8, raw, first, (stride, 1))
-                for c in np.unique(ch).tolist():
-                    sel = ch == c
-                    k = int(sel.sum())
-                    self._message(c, _Piece(rows[sel].reshape(-1),
-                                            np.arange(k, dtype=np.int64) * L,
-                                            np.full(k, L, dtype=np.int64), log_time[sel]), n)
+            for c in ([int(ch[0])] if (ch == ch[0]).all() else np.unique(ch).tolist()):
+                sel = slice(None) if (ch == c).all() else ch == c
+                runs.setdefault(c, []).append((starts[sel], length - _MSG_HEAD, log_time[sel],
+                                               stride if isinstance(sel, slice) else 0))
             pos += stride * m
+        data = np.frombuffer(raw, np.uint8)
+        for c in sorted(set(runs) | set(singles)):
+            parts = runs.get(c, [])
+            if len(parts) == 1 and c not in singles and parts[0][3]:
+                starts, L, log_time, stride = parts[0]  # one run: a strided view of the chunk
+                self._message(c, _Piece(data, starts, np.full(len(starts), L, np.int64),
+                                        log_time, stride), n)
+                continue
+            starts = [p[0] for p in parts]
+            lengths = [np.full(len(p[0]), p[1], np.int64) for p in parts]
+            times = [p[2] for p in parts]
+            if c in singles:
+                s_, l_, t_ = singles[c]
+                starts.append(np.array(s_, np.int64))
+                lengths.append(np.array(l_, np.int64))
+                times.append(np.array(t_, np.int64))
+            starts, lengths, times = (np.concatenate(x) for x in (starts, lengths, times))
+            order = np.argsort(starts, kind="stable")  # file order
+            starts, lengths, times = starts[order], lengths[order], times[order]
+            offsets = np.zeros_like(lengths)
+            np.cumsum(lengths[:-1], out=offsets[1:])
+            index = np.repeat(starts - offsets, lengths) + np.arange(int(lengths.sum()))
+            self._message(c, _Piece(data[index], offsets, lengths, times), n)
 
 
 def decompress_chunk(data: bytes | memoryview, compression: str, declared: int,
