@@ -20,9 +20,14 @@ def table(path: Path) -> str:
     d = json.loads(path.read_text())
     s, its = d["summary"], d["iterations"]
     seeds = d["seeds"]
-    lines = [f"**{d['family']}**: {len(seeds)} seeds ({seeds[0]}..{seeds[-1]}), {d['n_demos']} "
-             f"demos, {its} batches of {d['batch']}, commit `{(d.get('git_commit') or '?')[:7]}`, "
-             f"{d['elapsed_s'] / 60:.0f} min", "",
+    n_proc = len(d.get("parts", [None]))
+    commits = sorted({(p.get("git_commit") or "?")[:7] for p in d["parts"]}) if "parts" in d \
+        else [(d.get("git_commit") or "?")[:7]]
+    lines = [f"**{d['family']}**: {len(seeds)} seeds ({', '.join(map(str, seeds))}), "
+             f"{d['n_demos']} demos, {its} batches of {d['batch']}, code at commit "
+             f"{', '.join(f'`{c}`' for c in commits)}, {d['elapsed_s'] / 60:.0f} min wall "
+             f"({n_proc} process{'es' if n_proc > 1 else ''})",
+             "",
              "| method | " + " | ".join(f"batch mean it {i}" for i in range(1, its + 1))
              + " | total | best so far | regret | top share (last) | model MSE |",
              "|---" * (its + 6) + "|"]
