@@ -211,8 +211,8 @@ class TreeRss:
 
 def ingest_subprocess(logs: Path, labels: Path, campaign: Path, *args: str) -> dict:
     """``ordirl ingest`` as its own process: wall time (interpreter start included), peak RSS."""
-    cmd = [sys.executable, "-c", "from cli.main import app; app()", "ingest", str(logs),
-           "--labels", str(labels), "--campaign", str(campaign), "--no-progress", *args]
+    cmd = [sys.executable, "-c", "from ordirl_batch.cli.main import app; app()", "ingest",
+           str(logs), "--labels", str(labels), "--campaign", str(campaign), "--no-progress", *args]
     env = {**os.environ, "PYTHONPATH": str(REPO)}
     t0 = time.perf_counter()
     proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
