@@ -1,132 +1,381 @@
-"""Benchmark of the reward model: fit time and accuracy by data size, and the Sec. IV-A reward RMSE.
+"""The reward-model suite: task instances drawn from families, our model beside its peers.
 
-Part 1: ``OrdinalGP`` on n = 20, 100, 500, 2000 labels of a smooth 3-tier function on 2-D and
-3-D inputs (uniform in the unit cube, tiers at the function's tertiles): wall and CPU time of
-``fit``, training and held-out accuracy (1000 fresh points), mean held-out log p(tier), the time
-of one ``condition_on`` (5 points) and whether the sparse model was used. Ratios are against the
-n = 20 fit of the same dimension, in the same process.
+Part 1 (accuracy): instances of every family of ``benchmarks/fit_families.py`` (1-D projectile
+with top tiers of 15-65% of the domain, 2-D to 5-D synthetic rewards, C = 2, 3, 5, rater noise
+variance 0-0.5, three raters with offsets, unequal tiers). Seeds ``0..T-1`` form the TUNING set
+(the only one any default was chosen on) and seeds ``1000..1000+R-1`` the REPORTING set; the
+tables are on the reporting set only. Methods, on the same data in the same run:
 
-Part 2: the one-dimensional projectile task of Sec. IV-A (``ProjectileTask``, 3 tiers, no label
-noise): 20 uniform samples per seed, RMSE of the posterior mean against the true reward on the
-tier scale (``reward_tier_scale``) over 200 uniform pitches; mean, std and 95% t-interval over the
-seeds, beside the paper's Table III figure for OrdIRL at noise 0 (0.226 +- 0.091).
+  ordirl      OrdinalGP defaults (sigma, inner edges and raters learnt; tier-scale priors)
+  sigma_fixed the same with sigma held at 0.25
+  paper       OrdinalGP.paper_faithful (sigma 0.25, fixed edges, no priors)
+  gpflow      GPflow VGP + Ordinal (the paper's stack), in /work/.venv-gpflow, one subprocess
+  trex        T-REX on a GP (Eq. 11)           -- no tier probabilities
+  pairwise    BoTorch PairwiseGP               -- no tier probabilities
 
-    .venv/bin/python benchmarks/fit.py [--seeds 10] [--sizes 20,100,500,2000] [--quick]
+Metrics on 400 test points: raw RMSE of the posterior mean against the true reward on the tier
+scale, RMSE after the best affine map, Spearman correlation, mean held-out log p(tier) of fresh
+labels (each from its own rater), expected calibration error of the top tier probability
+(10 bins), fit seconds.
+
+Part 2 (speed): fit time at n = 500 and 2000 labels (2-D, 3 tiers), our code against the code of
+``--baseline-src`` (a checkout of the commit before the change) in the same run.
+
+    nice .venv/bin/python benchmarks/fit.py [--tuning 4] [--reporting 10] [--quick]
+        [--families a,b] [--set tuning|reporting|both] [--baseline-src DIR]
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 if __package__ in (None, ""):
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-PAPER_RMSE = (0.226, 0.091)  # Table III, OrdIRL, noise variance 0 (mean, 95% interval)
+from benchmarks.fit_families import FAMILIES, Instance, make_instance  # noqa: E402
+
+GPFLOW_PY = Path("/work/.venv-gpflow/bin/python")
+REPORTING_BASE = 1000
+METRICS = ("rmse", "affine_rmse", "spearman", "heldout_loglik", "ece", "fit_s")
+HIGHER_BETTER = {"spearman", "heldout_loglik"}
+PROB_METHODS = ("ordirl", "sigma_fixed", "paper", "gpflow")
 
 
-def smooth_tiers(X: np.ndarray, edges: np.ndarray | None = None
-                 ) -> tuple[np.ndarray, np.ndarray]:
-    """A smooth function of the first two coordinates, cut into 3 tiers at ``edges``."""
-    f = np.sin(3.0 * X[:, 0]) + 2.0 * X[:, 1] ** 2 + (0.5 * X[:, 2] if X.shape[1] > 2 else 0.0)
-    if edges is None:
-        edges = np.quantile(f, [1 / 3, 2 / 3])
-    return np.digitize(f, edges).astype(np.int64), edges
+# --- metrics ---------------------------------------------------------------------------------
 
 
-def part_sizes(sizes: list[int], dims: list[int], seed: int, max_iter: int | None) -> list[dict]:
-    from ordirl_batch import OrdinalGP
-
-    rows = []
-    for d in dims:
-        base = None
-        for n in sizes:
-            rng = np.random.default_rng(seed + 17 * n + d)
-            X = rng.uniform(size=(n, d))
-            y, edges = smooth_tiers(X)
-            Xt = rng.uniform(size=(1000, d))
-            yt, _ = smooth_tiers(Xt, edges)
-            kw = {} if max_iter is None else {"max_iter": max_iter}
-            gp = OrdinalGP(3, seed=seed, **kw)
-            w0, c0 = time.perf_counter(), time.process_time()
-            gp.fit(X, y)
-            wall, cpu = time.perf_counter() - w0, time.process_time() - c0
-            w0 = time.perf_counter()
-            gp.condition_on(rng.uniform(size=(5, d)), np.array([0, 1, 2, 1, 0]))
-            cond = time.perf_counter() - w0
-            base = cpu if base is None else base
-            rows.append({"d": d, "n": n, "sparse": gp.sparse, "wall_s": wall, "cpu_s": cpu,
-                         "cpu_ratio": cpu / base, "condition_s": cond,
-                         "train_acc": float(np.mean(gp.predict_proba(X).argmax(1) == y)),
-                         "test_acc": float(np.mean(gp.predict_proba(Xt).argmax(1) == yt)),
-                         "test_loglik": float(np.mean(gp.log_predictive(Xt, yt)))})
-            r = rows[-1]
-            kind = "sparse" if r["sparse"] else "full  "
-            print(f"d={d} n={n:5d} {kind} fit {r['wall_s']:7.2f} s "
-                  f"wall, {r['cpu_s']:7.2f} s cpu (x{r['cpu_ratio']:.1f} of n={sizes[0]}), "
-                  f"condition_on(5) {r['condition_s']:.3f} s, train acc {r['train_acc']:.3f}, "
-                  f"test acc {r['test_acc']:.3f}, test log p {r['test_loglik']:.3f}", flush=True)
-    return rows
+def ece(proba: np.ndarray, y: np.ndarray, bins: int = 10) -> float:
+    """Expected calibration error of the top tier probability: ``sum_b |B|/N |acc_b - conf_b|``."""
+    conf = proba.max(1)
+    hit = proba.argmax(1) == y
+    idx = np.minimum((conf * bins).astype(int), bins - 1)
+    total = 0.0
+    for b in range(bins):
+        sel = idx == b
+        if sel.any():
+            total += sel.mean() * abs(hit[sel].mean() - conf[sel].mean())
+    return float(total)
 
 
-def part_projectile(n_seeds: int, max_iter: int | None) -> dict:
-    from scipy.stats import t as student_t
+def scores(inst: Instance, mean: np.ndarray, proba: np.ndarray | None) -> dict[str, float]:
+    from scipy.stats import spearmanr
 
-    from ordirl_batch import OrdinalGP
-    from ordirl_batch.tasks.projectile import ProjectileTask
+    from benchmarks.common import affine_rmse, rmse
 
-    task = ProjectileTask(n_tiers=3)
-    grid = np.linspace(task.lower, task.upper, 200)[:, None]
-    truth = task.reward_tier_scale(grid)
-    rmses, skipped, times = [], 0, []
-    for s in range(n_seeds):
-        X = task.sample(20, np.random.default_rng(10_000 + s))
-        y = task.tiers(X)
-        if np.unique(y).size < 2:
-            skipped += 1
-            continue
-        kw = {} if max_iter is None else {"max_iter": max_iter}
-        c0 = time.process_time()
-        gp = OrdinalGP(3, sigma=0.25, seed=s, **kw).fit(X, y)
-        times.append(time.process_time() - c0)
-        mean, _ = gp.predict(grid)
-        rmses.append(float(np.sqrt(np.mean((mean - truth) ** 2))))
-    r = np.asarray(rmses)
-    half = float(student_t.ppf(0.975, len(r) - 1) * r.std(ddof=1) / np.sqrt(len(r))) \
-        if len(r) > 1 else 0.0
-    out = {"n_seeds": len(r), "skipped_single_tier": skipped, "rmse_mean": float(r.mean()),
-           "rmse_std": float(r.std(ddof=1)) if len(r) > 1 else 0.0, "rmse_ci95": half,
-           "rmse_per_seed": rmses, "fit_cpu_s_mean": float(np.mean(times))}
-    print(f"Sec. IV-A projectile (alpha {task.alpha}, 3 tiers, n = 20, noise 0), {len(r)} seeds "
-          f"({skipped} skipped: one tier): reward RMSE on the tier scale "
-          f"{out['rmse_mean']:.3f} +- {half:.3f} (95% CI; std {out['rmse_std']:.3f}); "
-          f"paper Table III OrdIRL {PAPER_RMSE[0]:.3f} +- {PAPER_RMSE[1]:.3f}; "
-          f"mean fit {out['fit_cpu_s_mean']:.2f} s cpu", flush=True)
+    out = {"rmse": rmse(mean, inst.truth), "affine_rmse": affine_rmse(mean, inst.truth),
+           "spearman": float(spearmanr(mean, inst.truth).statistic)}
+    if proba is not None:
+        p = np.clip(proba[np.arange(len(inst.yt)), inst.yt], 1e-300, None)
+        out["heldout_loglik"] = float(np.mean(np.log(p)))
+        out["ece"] = ece(proba, inst.yt)
     return out
+
+
+def _ordirl_proba(gp: Any, inst: Instance) -> np.ndarray:
+    if inst.rt is None:
+        return gp.predict_proba(inst.Xt)
+    proba = np.empty((len(inst.yt), inst.n_classes))
+    rt = np.asarray(inst.rt)
+    for r in np.unique(rt):
+        sel = rt == r
+        proba[sel] = gp.predict_proba(inst.Xt[sel], rater=str(r))
+    return proba
+
+
+# --- the methods -----------------------------------------------------------------------------
+
+
+def run_ours(inst: Instance, methods: list[str], max_iter: int | None) -> dict[str, dict]:
+    from ordirl_batch import OrdinalGP
+    from ordirl_batch.baselines.pairwise import PairwisePeer
+    from ordirl_batch.baselines.trex_gp import TrexGP
+
+    kw = {} if max_iter is None else {"max_iter": max_iter}
+    C, res = inst.n_classes, {}
+    for m in methods:
+        t0 = time.perf_counter()
+        if m in ("ordirl", "sigma_fixed", "paper"):
+            gp = (OrdinalGP(C, seed=inst.seed, **kw) if m == "ordirl" else
+                  OrdinalGP(C, sigma=0.25, seed=inst.seed, **kw) if m == "sigma_fixed" else
+                  OrdinalGP.paper_faithful(C, seed=inst.seed, **kw))
+            gp.fit(inst.X, inst.y, raters=inst.raters if m == "ordirl" else None)
+            dt = time.perf_counter() - t0
+            mean, _ = gp.predict(inst.Xt)
+            proba = _ordirl_proba(gp, inst) if m == "ordirl" else gp.predict_proba(inst.Xt)
+            r = scores(inst, mean, proba)
+            if m == "ordirl":
+                r["hyper"] = {k: v for k, v in gp.hyperparameters.items() if k != "raters"}
+                r["rater_effects"] = gp.rater_effects
+        elif m in ("trex", "pairwise"):
+            model = TrexGP() if m == "trex" else PairwisePeer(seed=inst.seed)
+            model.fit(inst.X, inst.y)
+            dt = time.perf_counter() - t0
+            r = scores(inst, model.predict(inst.Xt)[0], None)
+        else:
+            continue
+        r["fit_s"] = dt
+        res[m] = r
+    return res
+
+
+def run_gpflow(insts: list[Instance]) -> list[dict | None]:
+    """One subprocess into the GPflow venv for the whole batch (one TF start-up)."""
+    if not GPFLOW_PY.exists():
+        print(f"GPflow venv not found at {GPFLOW_PY}: gpflow skipped", flush=True)
+        return [None] * len(insts)
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = Path(tmp)
+        for i, inst in enumerate(insts):
+            np.savez(folder / f"in_{i:04d}.npz", X=inst.X, y=inst.y, Xt=inst.Xt, C=inst.n_classes)
+        script = Path(__file__).resolve().parent / "gpflow_batch.py"
+        proc = subprocess.run([str(GPFLOW_PY), str(script), str(folder)], capture_output=True,
+                              text=True)
+        if proc.returncode != 0:
+            print("gpflow failed:", proc.stderr[-2000:], flush=True)
+            return [None] * len(insts)
+        out = []
+        for i, inst in enumerate(insts):
+            d = np.load(folder / f"out_{i:04d}.npz")
+            r = scores(inst, d["mean"], d["proba"])
+            r["fit_s"] = float(d["fit_s"])
+            r["proba_sum_min"] = float(d["proba"].sum(1).min())
+            out.append(r)
+        return out
+
+
+# --- tables and targets ----------------------------------------------------------------------
+
+
+def summarise(rows: list[dict], methods: list[str]) -> dict[str, dict[str, dict[str, float]]]:
+    """``{family: {method: {metric: mean, metric_ci: half-width, n}}}``."""
+    from benchmarks.common import mean_ci95
+
+    out: dict[str, dict[str, dict[str, float]]] = {}
+    for fam in sorted({r["family"] for r in rows}):
+        out[fam] = {}
+        for m in methods:
+            vals = [r["methods"][m] for r in rows if r["family"] == fam and m in r["methods"]]
+            if not vals:
+                continue
+            s: dict[str, float] = {"n": len(vals)}
+            for k in METRICS:
+                v = [x[k] for x in vals if k in x]
+                if v:
+                    s[k], s[k + "_ci"] = mean_ci95(v)
+            out[fam][m] = s
+    return out
+
+
+def print_tables(summary: dict, methods: list[str]) -> None:
+    for k in METRICS:
+        print(f"\n{k} (mean ± 95% CI over reporting instances)")
+        print("| family | " + " | ".join(methods) + " |")
+        print("|---" * (len(methods) + 1) + "|")
+        for fam, by in summary.items():
+            cells = [f"{by[m][k]:.3f} ± {by[m][k + '_ci']:.3f}" if m in by and k in by[m]
+                     else "-" for m in methods]
+            print(f"| {fam} | " + " | ".join(cells) + " |")
+
+
+def targets(rows: list[dict], summary: dict) -> dict[str, Any]:
+    """The figures beside each target of issue #11 (reporting set)."""
+    t: dict[str, Any] = {}
+    # every family, every metric, better than paper and gpflow on average
+    losses = []
+    for fam, by in summary.items():
+        for peer in ("paper", "gpflow"):
+            if peer not in by or "ordirl" not in by:
+                continue
+            for k in ("rmse", "affine_rmse", "spearman", "heldout_loglik", "ece"):
+                a, b = by["ordirl"].get(k), by[peer].get(k)
+                if a is None or b is None:
+                    continue
+                better = a > b if k in HIGHER_BETTER else a < b
+                if not better:
+                    losses.append(f"{fam}/{k} vs {peer}: {a:.3f} vs {b:.3f}")
+    t["every_family_every_metric_losses"] = losses
+    # raw RMSE >= 20% lower than gpflow on average, lower in each family
+    fam_ratio = {fam: by["ordirl"]["rmse"] / by["gpflow"]["rmse"]
+                 for fam, by in summary.items() if "gpflow" in by and "ordirl" in by}
+    if fam_ratio:
+        ours = np.mean([r["methods"]["ordirl"]["rmse"] for r in rows if "gpflow" in r["methods"]])
+        theirs = np.mean([r["methods"]["gpflow"]["rmse"] for r in rows
+                          if "gpflow" in r["methods"]])
+        t["rmse_vs_gpflow"] = {"mean_ratio": float(ours / theirs), "per_family": fam_ratio}
+    # noise variance 0.5: sigma learnt vs fixed
+    noisy = [r for r in rows if r["family"] == "noisy"]
+    if noisy and "sigma_fixed" in noisy[0]["methods"]:
+        a = np.mean([r["methods"]["ordirl"]["rmse"] for r in noisy])
+        b = np.mean([r["methods"]["sigma_fixed"]["rmse"] for r in noisy])
+        t["noise05_learnt_vs_fixed_rmse"] = {"learnt": float(a), "fixed": float(b),
+                                             "reduction": float(1 - a / b)}
+    # three raters, 60 labels
+    rat = [r for r in rows if r["family"] == "raters"]
+    if rat:
+        off_err, sig_rel = [], []
+        for r in rat:
+            eff = r["methods"]["ordirl"]["rater_effects"]
+            for name, tr in r["true_raters"].items():
+                off_err.append(abs(eff[name]["offset"] - tr["offset"]))
+                sig_rel.append(abs(eff[name]["sigma"] / tr["sigma"] - 1))
+        t["raters"] = {"offset_abs_err_mean": float(np.mean(off_err)),
+                       "offset_within_0.2": float(np.mean(np.array(off_err) <= 0.2)),
+                       "sigma_rel_err_mean": float(np.mean(sig_rel)),
+                       "sigma_within_30pct": float(np.mean(np.array(sig_rel) <= 0.3))}
+    # calibration with >= 100 labels
+    big = [r["methods"]["ordirl"]["ece"] for r in rows if r["n"] >= 100]
+    if big:
+        t["ece_100plus"] = {"mean": float(np.mean(big)), "max": float(np.max(big)),
+                            "n_instances": len(big)}
+    # 20-label fit time vs gpflow
+    small = [r for r in rows if r["n"] == 20 and "gpflow" in r["methods"]]
+    if small:
+        t["fit20_vs_gpflow"] = {
+            "median_ratio": float(np.median([r["methods"]["ordirl"]["fit_s"]
+                                             / r["methods"]["gpflow"]["fit_s"] for r in small])),
+            "ordirl_median_s": float(np.median([r["methods"]["ordirl"]["fit_s"] for r in small])),
+            "gpflow_median_s": float(np.median([r["methods"]["gpflow"]["fit_s"] for r in small]))}
+    return t
+
+
+# --- part 2: speed at 500 and 2000 labels ----------------------------------------------------
+
+_TIME_SCRIPT = r"""
+import sys, time, json, numpy as np, torch
+torch.set_num_threads(1)
+from ordirl_batch import OrdinalGP
+out = {}
+for path in sys.argv[1:]:
+    d = np.load(path)
+    t0 = time.perf_counter(); OrdinalGP(3, seed=0).fit(d["X"], d["y"])
+    out[path] = time.perf_counter() - t0
+print(json.dumps(out))
+"""
+
+
+def part_speed(sizes: list[int], baseline_src: str | None, repeats: int) -> dict[str, Any]:
+    """Fit seconds of ours and of the baseline checkout on the same data, alternating."""
+    import os
+
+    rng = np.random.default_rng(7)
+    X = rng.uniform(size=(max(sizes), 2))
+    f = np.sin(3.0 * X[:, 0]) + 2.0 * X[:, 1] ** 2
+    y = np.digitize(f, np.quantile(f, [1 / 3, 2 / 3])).astype(np.int64)
+    here = str(Path(__file__).resolve().parent.parent)
+    out: dict[str, Any] = {"sizes": sizes, "ours": {}, "baseline": {}}
+    with tempfile.TemporaryDirectory() as tmp:
+        paths = []
+        for n in sizes:
+            p = Path(tmp) / f"n{n}.npz"
+            np.savez(p, X=X[:n], y=y[:n])
+            paths.append(str(p))
+        for _ in range(repeats):
+            for who, src in (("ours", here), ("baseline", baseline_src)):
+                if src is None:
+                    continue
+                env = dict(os.environ, PYTHONPATH=src)
+                proc = subprocess.run([sys.executable, "-c", _TIME_SCRIPT, *paths],
+                                      capture_output=True, text=True, env=env, cwd=src)
+                if proc.returncode != 0:
+                    print(f"{who} timing failed: {proc.stderr[-1500:]}", flush=True)
+                    continue
+                times = json.loads(proc.stdout.strip().splitlines()[-1])
+                for n, p in zip(sizes, paths, strict=True):
+                    out[who].setdefault(str(n), []).append(times[p])
+                print(who, {n: round(times[p], 2) for n, p in zip(sizes, paths, strict=True)},
+                      flush=True)
+    return out
+
+
+# --- main ------------------------------------------------------------------------------------
+
+
+def run_set(seeds: list[int], families: list[str], methods: list[str],
+            max_iter: int | None) -> list[dict]:
+    insts = [make_instance(f, s) for f in families for s in seeds]
+    rows = []
+    for inst in insts:
+        t0 = time.perf_counter()
+        res = run_ours(inst, methods, max_iter)
+        rows.append({"family": inst.family, "seed": inst.seed, "n": len(inst.y),
+                     "d": inst.X.shape[1], "C": inst.n_classes, "noise_var": inst.noise_var,
+                     "true_raters": inst.true_raters, "info": inst.info, "methods": res})
+        print(f"{inst.family:10s} seed {inst.seed:5d} n={len(inst.y):4d} d={inst.X.shape[1]} "
+              + " ".join(f"{m}:{r['rmse']:.3f}" for m, r in res.items())
+              + f" ({time.perf_counter() - t0:.1f} s)", flush=True)
+    if "gpflow" in methods:
+        for row, r in zip(rows, run_gpflow(insts), strict=True):
+            if r is not None:
+                row["methods"]["gpflow"] = r
+    return rows
 
 
 def main(argv: list[str] | None = None) -> dict:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--seeds", type=int, default=10, help="projectile seeds (>= 10 for the figure)")
-    p.add_argument("--sizes", default="20,100,500,2000", help="label counts, comma-separated")
-    p.add_argument("--dims", default="2,3", help="input dimensions, comma-separated")
+    p.add_argument("--tuning", type=int, default=4, help="tuning seeds 0..T-1")
+    p.add_argument("--reporting", type=int, default=10, help="reporting seeds 1000..1000+R-1")
+    p.add_argument("--set", choices=("tuning", "reporting", "both"), default="both")
+    p.add_argument("--families", default=",".join(FAMILIES))
+    p.add_argument("--methods", default="ordirl,sigma_fixed,paper,gpflow,trex,pairwise")
     p.add_argument("--quick", action="store_true", help="smoke run: tiny sizes and budgets")
-    p.add_argument("--skip-sizes", action="store_true", help="only the projectile part")
+    p.add_argument("--speed", default="500,2000", help="label counts of part 2 ('' skips)")
+    p.add_argument("--speed-repeats", type=int, default=1)
+    p.add_argument("--baseline-src", default=None,
+                   help="checkout of the code before the change, timed in part 2")
+    p.add_argument("--out", type=Path, default=Path(__file__).resolve().parent / "results"
+                   / "fit_suite.json")
     args = p.parse_args(argv)
     import torch
 
     torch.set_num_threads(1)
-    max_iter = 20 if args.quick else None
-    sizes = [20, 40] if args.quick else [int(v) for v in args.sizes.split(",")]
-    dims = [int(v) for v in args.dims.split(",")]
-    result = {}
-    if not args.skip_sizes:
-        result["sizes"] = part_sizes(sizes, dims, 0, max_iter)
-    result["projectile"] = part_projectile(2 if args.quick else args.seeds, max_iter)
+    families = [f for f in args.families.split(",") if f]
+    methods = [m for m in args.methods.split(",") if m]
+    max_iter = 15 if args.quick else None
+    if args.quick:
+        args.tuning, args.reporting, args.speed = 1, 1, ""
+    t_start = time.perf_counter()
+    result: dict[str, Any] = {"command": " ".join(sys.argv), "families": families,
+                              "methods": methods,
+                              "tuning_seeds": list(range(args.tuning)),
+                              "reporting_seeds": list(range(REPORTING_BASE,
+                                                            REPORTING_BASE + args.reporting))}
+    for name, seeds in (("tuning", result["tuning_seeds"]),
+                        ("reporting", result["reporting_seeds"])):
+        if args.set not in (name, "both") or not seeds:
+            continue
+        print(f"\n=== {name.upper()} set: seeds {seeds[0]}..{seeds[-1]} ===", flush=True)
+        rows = run_set(seeds, families, methods, max_iter)
+        summary = summarise(rows, methods)
+        print_tables(summary, methods)
+        tg = targets(rows, summary)
+        print(f"\n{name} targets:", json.dumps(tg, indent=1), flush=True)
+        result[name] = {"rows": rows, "summary": summary, "targets": tg}
+    if args.speed:
+        sizes = [int(v) for v in args.speed.split(",")]
+        sp = part_speed(sizes, args.baseline_src, args.speed_repeats)
+        med = {who: {n: float(np.median(v)) for n, v in d.items()}
+               for who, d in sp.items() if who != "sizes"}
+        if len(sizes) == 2 and med["ours"]:
+            a, b = (str(n) for n in sizes)
+            sp["ratio_ours"] = med["ours"][b] / med["ours"][a]
+            if med["baseline"]:
+                sp["ours_over_baseline"] = med["ours"][b] / med["baseline"][b]
+        print("speed:", json.dumps({k: v for k, v in sp.items()}, indent=1), flush=True)
+        result["speed"] = sp
+    result["total_s"] = time.perf_counter() - t_start
+    if not args.quick:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps(result, indent=1, default=float) + "\n")
+        print(f"wrote {args.out}")
     return result
 
 

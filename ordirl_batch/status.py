@@ -50,6 +50,7 @@ class StatusReport:
     iterations: tuple[IterationStatus, ...]
     batches: tuple[BatchStatus, ...]
     model_fitted: bool
+    mislabels: tuple[str, ...] = ()  # episodes the saved model flags as likely mislabels (#11)
 
     def to_json(self) -> dict[str, Any]:
         out = asdict(self)
@@ -98,4 +99,15 @@ def campaign_status(campaign_dir: str | Path) -> StatusReport:
         campaign=str(campaign.root), tiers=tuple(names), manifest_iteration=manifest.iteration,
         n_episodes=df.height, n_labelled=int(np.sum(idx >= 0)),
         per_tier=counts(np.ones(df.height, dtype=bool)), iterations=tuple(iterations),
-        batches=tuple(batches), model_fitted=campaign.model_dir.is_dir())
+        batches=tuple(batches), model_fitted=campaign.model_dir.is_dir(),
+        mislabels=model_mislabels(campaign.model_dir))
+
+
+def model_mislabels(model_dir: Path) -> tuple[str, ...]:
+    """Episode ids the saved model's diagnostics flag as likely mislabels (``ordirl fit``:
+    leave-one-out probability of the given tier below 0.1); empty without a model or flags."""
+    path = Path(model_dir) / "metadata.json"
+    if not path.is_file():
+        return ()
+    meta = read_json(path, "model metadata", "model", CampaignError)
+    return tuple(d["episode_id"] for d in meta.get("diagnostics", []) if d["mislabel"])

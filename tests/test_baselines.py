@@ -1,13 +1,13 @@
 import numpy as np
 import pytest
 import torch
-from gpytorch.kernels import MaternKernel
 from scipy.stats import spearmanr
 
 from ordirl_batch.baselines import preference_pairs
 from ordirl_batch.baselines.pairwise import PairwisePeer
-from ordirl_batch.baselines.trex_gp import TrexGP, matern32, trex_loss
+from ordirl_batch.baselines.trex_gp import TrexGP, trex_loss
 from ordirl_batch.errors import InputDataError
+from ordirl_batch.model.kernel import matern32
 
 
 def _monotone_data(n=15, seed=0):
@@ -52,16 +52,6 @@ def test_trex_fit_is_the_stationary_point_of_eq11_by_hand_gradient():
     assert np.all(var >= 0) and var.shape == (3,)
 
 
-def test_matern32_equals_gpytorch():
-    rng = np.random.default_rng(1)
-    A, B = torch.as_tensor(rng.normal(size=(5, 2))), torch.as_tensor(rng.normal(size=(4, 2)))
-    k = MaternKernel(nu=1.5, ard_num_dims=2).to(torch.float64)
-    k.lengthscale = torch.tensor([[0.7, 1.3]], dtype=torch.float64)
-    ref = k(A, B).to_dense().detach()
-    np.testing.assert_allclose(matern32(A, B, torch.tensor([0.7, 1.3], dtype=torch.float64), 1.0),
-                               ref, rtol=1e-10)
-
-
 @pytest.mark.parametrize("model", [TrexGP(), PairwisePeer(seed=0)], ids=["trex", "pairwise"])
 def test_baselines_recover_a_monotone_reward_ordering(model):
     X, y = _monotone_data()
@@ -84,12 +74,13 @@ def test_same_data_same_result():
 
 
 @pytest.mark.parametrize("X,y,field", [
-    (np.zeros((3, 1)), np.array([1, 1, 1]), "two distinct tiers"),
-    (np.array([[0.0], [np.nan]]), np.array([0, 1]), "NaN"),
+    (np.zeros((3, 1)), np.array([1, 1, 1]), "2 distinct tiers"),
+    (np.array([[0.0], [np.nan]]), np.array([0, 1]), r"X\[1, 0\] = nan is not finite"),
     (np.zeros(3), np.array([0, 1, 2]), "shape"),
-    (np.zeros((3, 1)), np.array([0, -1, 2]), ">= 0"),
+    (np.zeros((3, 1)), np.array([0, -1, 2]), r"y\[1\] = -1 is outside the tiers"),
 ])
 def test_bad_input_names_the_problem(X, y, field):
-    for model in (TrexGP(), PairwisePeer()):
-        with pytest.raises(InputDataError, match=field):
+    for model, name in ((TrexGP(), "TrexGP"), (PairwisePeer(), "PairwisePeer")):
+        with pytest.raises(InputDataError, match=field) as err:
             model.fit(X, y)
+        assert str(err.value).startswith(f"{name}.fit: ")

@@ -137,3 +137,41 @@ def test_altered_model_folder_is_detected(model_campaign, tmp_path):
         checkpoint.load(copy / "model")
     with pytest.raises(ModelError, match="no fitted model"):
         load_model(tmp_path / "nowhere")
+
+
+def test_raters_and_per_episode_diagnostics_are_reported_and_saved(sample_campaign):
+    """The dataset's rater column reaches the reward model; every labelled episode gets its
+    diagnostics record, flagged exactly when its left-out probability is below 0.1."""
+    ids = [f"demo_{i:02d}" for i in range(20)]
+    camp = sample_campaign(raters={e: ("ann" if i % 2 else "bob") for i, e in enumerate(ids)})
+    r = fit_campaign(camp, FitConfig(latent_dim=2, min_rater_labels=5, **FAST_FIT))
+    assert set(r.raters) == {"ann", "bob"} and r.raters["ann"]["n"] == 10
+    assert not r.raters["ann"]["pooled"]
+    assert r.raters["ann"]["offset"] == pytest.approx(-r.raters["bob"]["offset"], abs=1e-12)
+    meta = json.loads((Campaign(camp).model_dir / "metadata.json").read_text())
+    validate(meta, "model")
+    assert meta["raters"] == r.raters
+    diag = meta["diagnostics"]
+    assert [d["episode_id"] for d in diag] == ids  # all 20 demos are labelled
+    for d in diag:
+        assert d["mislabel"] == (d["p_given_loo"] < 0.1)
+        assert 0 <= d["expected_tier"] <= 2 and d["loo_log_lik"] <= 0
+        assert d["rater"] in ("ann", "bob")
+    assert r.mislabels == [d for d in diag if d["mislabel"]]
+    # The saved model predicts each rater's tiers.
+    m = load_model(camp)
+    p = m.reward.predict_proba(m.Z[:3], rater="ann")
+    np.testing.assert_allclose(p.sum(1), 1.0, atol=1e-12)
+
+
+def test_latent_dim_auto_chooses_by_held_out_likelihood_then_keeps_it(sample_campaign):
+    camp = sample_campaign()
+    cfg = FitConfig(latent_dim=None, **FAST_FIT)
+    r = fit_campaign(camp, cfg)
+    ch = r.latent_dim_choice
+    assert ch["mode"] == "chosen" and set(ch["scores"]) == {"1", "2", "3", "4"}
+    best = max(ch["scores"].values())
+    assert ch["scores"][str(r.latent_dim)] == best and ch["q"] == r.latent_dim
+    again = fit_campaign(camp, cfg)
+    assert again.latent_dim == r.latent_dim
+    assert again.latent_dim_choice["mode"] == "kept from the campaign's first fit"

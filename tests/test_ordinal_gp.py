@@ -126,7 +126,7 @@ def test_use_before_fit_and_wrong_width_are_errors(fitted_gp):
         gp.predict(np.zeros((2, 3)))
 
 
-def test_large_data_switches_to_learned_inducing_points(tier_data, fast_gp):
+def test_large_data_switches_to_the_sparse_model_at_fixed_inducing_points(tier_data, fast_gp):
     X, y = tier_data(50, 2, seed=3)
     gp = fast_gp(max_full=30, n_inducing=12, max_iter=60).fit(X, y)
     assert gp.sparse and gp.state_dict()["Zu"].shape == (12, 2)

@@ -70,3 +70,25 @@ def test_status_of_a_missing_campaign_is_one_line(tmp_path):
     assert res.exit_code == 2
     assert res.stderr.startswith("error: ") and "manifest" in res.stderr
     assert res.stderr.count("\n") == 1
+
+
+def test_status_shows_the_models_mislabel_flags(sample_campaign):
+    """The flags come from the saved model's diagnostics (here one record is set by hand, so
+    that the test does not depend on which label a fit finds unlikely)."""
+    from ordirl_batch.model.stage import FitConfig, fit_campaign
+    from tests.fixtures.model import FAST_FIT
+
+    camp = sample_campaign(n=8)
+    r = fit_campaign(camp, FitConfig(latent_dim=2, **FAST_FIT))
+    meta_path = Campaign(camp).model_dir / "metadata.json"
+    meta = json.loads(meta_path.read_text())
+    flagged_by_fit = [d["episode_id"] for d in meta["diagnostics"] if d["mislabel"]]
+    assert list(campaign_status(camp).mislabels) == flagged_by_fit == \
+        [d["episode_id"] for d in r.mislabels]
+    meta["diagnostics"][3]["mislabel"] = True
+    meta_path.write_text(json.dumps(meta))
+    expected = sorted({*flagged_by_fit, meta["diagnostics"][3]["episode_id"]})
+    assert sorted(campaign_status(camp).mislabels) == expected
+    res = CliRunner().invoke(app, ["status", "--campaign", str(camp)])
+    assert res.exit_code == 0 and f"likely mislabels ({len(expected)}" in res.output
+    assert meta["diagnostics"][3]["episode_id"] in res.output

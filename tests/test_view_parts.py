@@ -149,3 +149,19 @@ def test_fit_tabs_are_the_charts_that_have_bars(tmp_path):
     assert {"training accuracy per fit", "ELBO per fit", "mean tier per iteration"} <= \
         set(rrd.view_names)
     assert "k-fold accuracy per fit" not in rrd.view_names
+
+
+def test_flagged_mislabels_are_marked_on_the_latent_points(bowl_model, tmp_path):
+    X, y = bowl_model.X, bowl_model.y
+    it = np.zeros(len(X), dtype=np.int64)
+    it[-2:] = 1
+    ids = [f"e{i}" for i in range(len(X))]
+    flagged = [ids[1], ids[-1]]  # a demonstration, and an episode of iteration 1
+    path = tmp_path / "m.rrd"
+    _record(path, lambda rec: latent.log_latent(rec, X, ids, y, it, TIERS, (0, 1),
+                                                mislabels=flagged))
+    m = read_rrd(path)["/latent/mislabels"]
+    assert m.at("Points2D:labels", "iteration", 0) == ["mislabel? e1"]
+    assert m.at("Points2D:labels", "iteration", 1) == ["mislabel? e1", f"mislabel? {ids[-1]}"]
+    np.testing.assert_allclose(m.at("Points2D:positions", "iteration", 1), X[[1, len(X) - 1]],
+                               rtol=1e-6)

@@ -20,6 +20,7 @@ from gpytorch.priors import GammaPrior
 
 from ordirl_batch.baselines import check_xy, preference_pairs
 from ordirl_batch.errors import InputDataError
+from ordirl_batch.model.data import check_X
 
 
 class PairwisePeer:
@@ -29,7 +30,7 @@ class PairwisePeer:
         self.seed = int(seed)
 
     def fit(self, X: np.ndarray, y: np.ndarray) -> PairwisePeer:
-        X, y = check_xy(X, y)
+        X, y = check_xy(X, y, "PairwisePeer")
         pairs = preference_pairs(y)
         torch.manual_seed(self.seed)
         Xt = torch.as_tensor(X)
@@ -53,9 +54,7 @@ class PairwisePeer:
     def predict(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         if not hasattr(self, "model_"):
             raise InputDataError("PairwisePeer: call fit before predict")
-        X = np.asarray(X, dtype=np.float64)
-        if X.ndim != 2 or X.shape[1] != self.d_:
-            raise InputDataError(f"X: expected shape (m, {self.d_}), got {X.shape}")
+        X = check_X(X, self.d_, "predict", "PairwisePeer")
         with torch.no_grad():
             post = self.model_.posterior(torch.as_tensor(X))
             return post.mean[..., 0].numpy().copy(), post.variance[..., 0].numpy().copy()

@@ -5,11 +5,11 @@ The reward is a GP posterior mean ``r(x) = k(x, X) (K + s^2 I)^{-1} omega`` whos
 
     L(omega) = - sum_{o_i < o_j} log( exp(r_j) / (exp(r_j) + exp(r_i)) ) + lambda omega^T omega
 
-with ``r_i = r(x_i)``. Pairs of equal tiers are left out. The kernel is the ordinal GP's Matern 3/2
-with ARD lengthscales (by default a tenth of each input dimension's span, the paper's
-initialisation; pass the ordinal GP's fitted values to share its kernel exactly). ``r`` is linear
-in ``omega``, so ``L`` is strictly convex and L-BFGS finds its unique minimum. The reward has no
-fixed scale or offset (only differences enter Eq. 11).
+with ``r_i = r(x_i)``. Pairs of equal tiers are left out. The kernel is the ordinal GP's (one of
+``model/kernel.py``, Matern 3/2 by default) with ARD lengthscales (by default a tenth of each
+input dimension's span, the paper's initialisation; pass the ordinal GP's fitted values to share
+its kernel exactly). ``r`` is linear in ``omega``, so ``L`` is strictly convex and L-BFGS finds
+its unique minimum. The reward has no fixed scale or offset (only differences enter Eq. 11).
 """
 
 from __future__ import annotations
@@ -20,16 +20,8 @@ from scipy.optimize import minimize
 
 from ordirl_batch.baselines import check_xy, preference_pairs
 from ordirl_batch.errors import InputDataError
-
-
-def matern32(A: torch.Tensor, B: torch.Tensor, lengthscale: torch.Tensor,
-             outputscale: float) -> torch.Tensor:
-    """Matern 3/2 kernel with ARD, ``A (n, d)``, ``B (m, d)`` -> ``(n, m)``:
-    ``s (1 + sqrt(3) r) exp(-sqrt(3) r)``, ``r = ||(a - b) / l||``."""
-    D = (A[:, None, :] - B[None, :, :]) / lengthscale
-    r = torch.sqrt((D * D).sum(-1))  # not differentiated in the inputs
-    s3r = np.sqrt(3.0) * r
-    return outputscale * (1.0 + s3r) * torch.exp(-s3r)
+from ordirl_batch.model.data import check_X
+from ordirl_batch.model.kernel import DEFAULT_KERNEL, get_kernel
 
 
 def trex_loss(r: torch.Tensor, pairs: torch.Tensor, omega: torch.Tensor,
@@ -46,10 +38,12 @@ class TrexGP:
 
     ``lengthscale``: float or ``(d,)``; ``None`` -> a tenth of each dimension's span in ``fit``.
     ``noise``: the pseudo-observation variance ``s^2`` (small: the mean nearly interpolates).
+    ``kernel``: a name of ``model/kernel.py`` (``"matern32"``, ``"matern52"``, ``"rbf"``).
     """
 
     def __init__(self, lengthscale: float | np.ndarray | None = None, outputscale: float = 1.0,
-                 lambda_: float = 1e-3, noise: float = 1e-4, max_iter: int = 1000):
+                 lambda_: float = 1e-3, noise: float = 1e-4, max_iter: int = 1000,
+                 kernel: str = DEFAULT_KERNEL):
         if lambda_ <= 0 or outputscale <= 0 or noise <= 0 or max_iter < 1:
             raise InputDataError(
                 f"TrexGP: lambda_, outputscale, noise must be > 0 and max_iter >= 1, got "
@@ -59,14 +53,15 @@ class TrexGP:
         self.lambda_ = float(lambda_)
         self.noise = float(noise)
         self.max_iter = int(max_iter)
+        self.kernel = get_kernel(kernel)
 
     def _kernel(self, A: np.ndarray, B: np.ndarray) -> torch.Tensor:
-        return matern32(torch.as_tensor(A), torch.as_tensor(B), self.lengthscale_,
-                        self.outputscale)
+        return self.kernel(torch.as_tensor(A), torch.as_tensor(B), self.lengthscale_,
+                           self.outputscale)
 
     def fit(self, X: np.ndarray, y: np.ndarray) -> TrexGP:
         """``X (n, d)``, ``y (n,)`` integer tiers. Returns self."""
-        X, y = check_xy(X, y)
+        X, y = check_xy(X, y, "TrexGP")
         if self.lengthscale is None:
             span = X.max(0) - X.min(0)
             ls = np.where(span > 0, span / 10.0, 1.0)
@@ -102,9 +97,7 @@ class TrexGP:
         """GP posterior mean (the T-REX reward) and variance at ``X (m, d)``, each ``(m,)``."""
         if not hasattr(self, "omega_"):
             raise InputDataError("TrexGP: call fit before predict")
-        X = np.asarray(X, dtype=np.float64)
-        if X.ndim != 2 or X.shape[1] != self.X_.shape[1]:
-            raise InputDataError(f"X: expected shape (m, {self.X_.shape[1]}), got {X.shape}")
+        X = check_X(X, self.X_.shape[1], "predict", "TrexGP")
         Ks = self._kernel(X, self.X_)
         mean = Ks @ self.alpha_
         v = torch.linalg.solve_triangular(self.chol_, Ks.T, upper=False)

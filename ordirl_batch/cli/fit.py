@@ -8,11 +8,12 @@ from typing import Annotated
 import typer
 
 from ordirl_batch.cli.common import handles_errors, out
-from ordirl_batch.constants import DEFAULT_LATENT_DIM
 
 CampaignDir = Annotated[Path, typer.Option("--campaign", help="Campaign directory.")]
-LatentDim = Annotated[int, typer.Option(
-    "--latent-dim", min=0, help="GPLVM latent dimension; 0 models the reward on the weights.")]
+LatentDim = Annotated[str, typer.Option(
+    "--latent-dim", help="GPLVM latent dimension: 'auto' (chosen at the campaign's first fit by "
+    "the reward's leave-one-out log-likelihood over 1..4, then kept), or an integer; 0 models "
+    "the reward on the weights.")]
 Seed = Annotated[int, typer.Option("--seed", help="Seed of the restarts and the k folds.")]
 Restarts = Annotated[int, typer.Option("--restarts", min=1,
                                        help="Starts of the hyperparameter fit.")]
@@ -20,24 +21,66 @@ Folds = Annotated[int, typer.Option("--folds", min=0, help="k of the k-fold chec
 RefitLatent = Annotated[bool, typer.Option(
     "--refit-latent", help="Retrain the GPLVM on all episodes (default: keep the campaign's "
                            "latent space and project new episodes into it).")]
+Kernel = Annotated[str, typer.Option("--kernel", help="matern32 (Sec. IV), matern52 or rbf.")]
+Sigma = Annotated[str, typer.Option(
+    "--sigma", help="Probit noise of the tiers: 'learn' or a number held fixed (paper: 0.25).")]
+Paper = Annotated[bool, typer.Option(
+    "--paper-faithful", help="The paper's reward fit: sigma 0.25, fixed tier edges, no priors, "
+    "raters ignored.")]
+
+SHOW_DIAGNOSTICS = 10  # rows of the per-episode table (flagged first, then the least likely)
 
 
 def _fmt(values: list[float]) -> str:
     return "[" + ", ".join(f"{v:.3g}" for v in values) + "]"
 
 
+def _latent_dim(value: str) -> int | None:
+    if value.strip().lower() == "auto":
+        return None
+    try:
+        q = int(value)
+    except ValueError:
+        raise typer.BadParameter(f"expected 'auto' or an integer >= 0, got {value!r}",
+                                 param_hint="--latent-dim") from None
+    if q < 0:
+        raise typer.BadParameter(f"must be >= 0, got {q}", param_hint="--latent-dim")
+    return q
+
+
+def _sigma(value: str) -> float | None:
+    if value.strip().lower() == "learn":
+        return None
+    try:
+        s = float(value)
+    except ValueError:
+        s = -1.0
+    if not s > 0:
+        raise typer.BadParameter(f"expected 'learn' or a number > 0, got {value!r}",
+                                 param_hint="--sigma")
+    return s
+
+
 @handles_errors
-def fit_command(campaign: CampaignDir = Path("campaign"),
-                latent_dim: LatentDim = DEFAULT_LATENT_DIM, seed: Seed = 0,
-                restarts: Restarts = 2, folds: Folds = 5,
-                refit_latent: RefitLatent = False) -> None:
+def fit_command(campaign: CampaignDir = Path("campaign"), latent_dim: LatentDim = "auto",
+                seed: Seed = 0, restarts: Restarts = 2, folds: Folds = 5,
+                kernel: Kernel = "matern32", sigma: Sigma = "learn",
+                paper_faithful: Paper = False, refit_latent: RefitLatent = False) -> None:
     """Fit the latent space and the reward model; save CAMPAIGN/model/ and print a report."""
     from ordirl_batch.model.stage import FitConfig, fit_campaign
 
-    r = fit_campaign(campaign, FitConfig(latent_dim=latent_dim, seed=seed, n_restarts=restarts,
-                                         k_folds=folds, refit_latent=refit_latent))
+    config = FitConfig(latent_dim=_latent_dim(latent_dim), seed=seed, n_restarts=restarts,
+                       k_folds=folds, kernel=kernel, sigma=_sigma(sigma),
+                       paper_faithful=paper_faithful, refit_latent=refit_latent)
+    r = fit_campaign(campaign, config)
     counts = ", ".join(f"{name}: {n}" for name, n in r.counts.items())
     out.print(f"fitted {r.n_labelled} labelled of {r.n_episodes} episodes ({counts})")
+    ch = r.latent_dim_choice
+    if ch is not None and ch.get("scores"):
+        alts = ", ".join(f"q={q}: {v:.3f}" for q, v in ch["scores"].items())
+        out.print(f"latent dimension auto: q={ch['q']} by {ch['criterion']} ({alts})")
+    elif ch is not None:
+        out.print(f"latent dimension auto: q={ch['q']} ({ch['mode']})")
     if r.reconstruction is not None:
         out.print(f"latent space: GPLVM q={r.latent_dim}, weight reconstruction RMSE "
                   f"{r.reconstruction['gplvm_rmse']:.4g} (PCA q={r.latent_dim}: "
@@ -57,6 +100,30 @@ def fit_command(campaign: CampaignDir = Path("campaign"),
     else:
         out.print("k-fold check: skipped")
     h = r.hyperparameters["reward"]
-    out.print(f"reward: lengthscales {_fmt(h['lengthscale'])}, output scale "
-              f"{h['outputscale']:.3g}, sigma {h['sigma']:.3g}, ELBO {r.elbo:.3f}")
+    out.print(f"reward: {h['kernel']} lengthscales {_fmt(h['lengthscale'])}, output scale "
+              f"{h['outputscale']:.3g}, sigma {h['sigma']:.3g}, tier edges "
+              f"{_fmt(h['thresholds'])}, ELBO {r.elbo:.3f}")
+    for name, e in r.raters.items():
+        how = "too few labels: the population" if e["pooled"] else (
+            "strict" if e["offset"] > 0 else "lenient")
+        out.print(f"  rater {name}: {e['n']} labels, offset {e['offset']:+.2f} tier, noise "
+                  f"sigma {e['sigma']:.2f} ({how})")
+    _print_diagnostics(r.diagnostics, r.mislabels)
     out.print(f"saved {r.model_dir} (model {r.model_hash[:12]}, {r.timings['total_s']:.1f} s)")
+
+
+def _print_diagnostics(diag: list[dict], flagged: list[dict]) -> None:
+    if not diag:
+        return
+    mean_loo = sum(d["loo_log_lik"] for d in diag) / len(diag)
+    out.print(f"per episode: mean leave-one-out log p(tier) {mean_loo:.3f}; {len(flagged)} "
+              f"likely mislabel(s) (leave-one-out p(given tier) < 0.1)")
+    rows = sorted(diag, key=lambda d: (not d["mislabel"], d["p_given_loo"]))[:SHOW_DIAGNOSTICS]
+    out.print("  episode                        tier      rater     E[tier]  p(given)  "
+              "p_loo   loo log p  flag")
+    for d in rows:
+        out.print(f"  {d['episode_id'][:30]:30s} {d['tier'][:9]:9s} {(d['rater'] or '-')[:9]:9s} "
+                  f"{d['expected_tier']:6.2f}  {d['p_given']:8.3f}  {d['p_given_loo']:6.3f}  "
+                  f"{d['loo_log_lik']:8.3f}  {'MISLABEL?' if d['mislabel'] else ''}")
+    if len(diag) > len(rows):
+        out.print(f"  ... {len(diag) - len(rows)} more in model/metadata.json (diagnostics)")

@@ -41,6 +41,10 @@ def status_command(campaign: CampaignDir = Path("campaign"), as_json: AsJson = F
     out.print(table)
     cells = [f"Iter. {it.iteration}: {_pm(it.mean_tier, it.std_tier)}" for it in report.iterations]
     out.print("Table II (mean tier ± std): " + " | ".join(cells), soft_wrap=True)
+    if report.mislabels:
+        out.print(f"likely mislabels ({len(report.mislabels)}, the model gives their tier a "
+                  f"left-out probability below 0.1; check them): " + ", ".join(report.mislabels),
+                  soft_wrap=True)
     for b in report.batches:
         if b.n_labelled < b.n_proposals:
             out.print(f"batch {b.iteration}: {b.n_ingested}/{b.n_proposals} ingested, "

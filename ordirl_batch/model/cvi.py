@@ -15,10 +15,10 @@ problem needs hundreds; the slow tail is left to L-BFGS-B (``fitting.solve_full`
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import torch
 from torch import Tensor
-
-from ordirl_batch.model.likelihood import Gauss, OrdinalLikelihood
 
 
 def site_posterior(K: Tensor, g: Tensor, Lam: Tensor) -> tuple[Tensor, Tensor, Tensor, Tensor]:
@@ -41,37 +41,85 @@ def site_posterior(K: Tensor, g: Tensor, Lam: Tensor) -> tuple[Tensor, Tensor, T
     return mu, Sigma, kl, logdet_B
 
 
-def _ell_and_grads(lik: OrdinalLikelihood, y: Tensor, c: float, m: Tensor,
+def sparse_site_posterior(A: Tensor, kdiag: Tensor, g: Tensor, Lam: Tensor
+                          ) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor]:
+    """The sparse (whitened SVGP) form of :func:`site_posterior`.
+
+    ``f = A^T v`` plus an independent residual, ``v ~ N(0, I)``, ``A = L^{-1} K(Z_u, X)``
+    ``(M, n)``; the sites give ``q(v) = N(P^{-1} A g, P^{-1})`` with ``P = I + A Lam A^T``.
+
+    Returns:
+        mean ``(n,)``, variance ``(n,)`` (``k(x, x) - |A_i|^2 + A_i^T P^{-1} A_i``), KL,
+        and the whitened ``(m (M,), S (M, M))`` with ``S S^T = P^{-1}``.
+    """
+    M = A.shape[0]
+    eye = torch.eye(M, dtype=A.dtype)
+    L_P = torch.linalg.cholesky(eye + (A * Lam.clamp_min(0.0)) @ A.transpose(-1, -2))
+    m = torch.cholesky_solve((A @ g).unsqueeze(-1), L_P).squeeze(-1)
+    B = torch.linalg.solve_triangular(L_P, A, upper=False)  # L_P^{-1} A
+    mean = A.transpose(-1, -2) @ m
+    var = (kdiag - A.pow(2).sum(0) + B.pow(2).sum(0)).clamp_min(1e-12)
+    S = torch.linalg.solve_triangular(L_P.transpose(-1, -2), eye, upper=True)  # L_P^{-T}
+    logdet_P = 2.0 * torch.log(torch.diagonal(L_P)).sum()
+    kl = 0.5 * (S.pow(2).sum() + m @ m - M + logdet_P)
+    return mean, var, kl, m, S
+
+
+def _ell_and_grads(ell: Callable[[Tensor, Tensor], Tensor], m: Tensor,
                    v: Tensor) -> tuple[float, Tensor, Tensor]:
     with torch.enable_grad():
         m = m.detach().requires_grad_(True)
         v = v.detach().requires_grad_(True)
-        ell = lik.expected_log_prob(y, Gauss(m + c, v)).sum()
-        gm, gv = torch.autograd.grad(ell, (m, v))
-    return float(ell.detach()), gm, gv
+        value = ell(m, v).sum()
+        gm, gv = torch.autograd.grad(value, (m, v))
+    return float(value.detach()), gm, gv
 
 
-def solve_sites(lik: OrdinalLikelihood, y: Tensor, c: float, K: Tensor, g: Tensor, Lam: Tensor,
-                max_iter: int = 200, tol: float = 1e-9) -> tuple[Tensor, Tensor, float]:
+def full_posterior(K: Tensor) -> Callable[[Tensor, Tensor], tuple[Tensor, Tensor, Tensor]]:
+    """``(g, Lam) -> (mu', v, KL)`` of the full VGP with prior covariance ``K``."""
+
+    def post(g: Tensor, Lam: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        mu, Sigma, kl, _ = site_posterior(K, g, Lam)
+        return mu, torch.diagonal(Sigma).clamp_min(1e-12), kl
+
+    return post
+
+
+def sparse_posterior(A: Tensor, kdiag: Tensor
+                     ) -> Callable[[Tensor, Tensor], tuple[Tensor, Tensor, Tensor]]:
+    """``(g, Lam) -> (mu', v, KL)`` of the whitened sparse model (:func:`sparse_site_posterior`)."""
+
+    def post(g: Tensor, Lam: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        mean, var, kl, _, _ = sparse_site_posterior(A, kdiag, g, Lam)
+        return mean, var, kl
+
+    return post
+
+
+def solve_sites(ell: Callable[[Tensor, Tensor], Tensor],
+                post: Callable[[Tensor, Tensor], tuple[Tensor, Tensor, Tensor]], g: Tensor,
+                Lam: Tensor, max_iter: int = 200, tol: float = 1e-9
+                ) -> tuple[Tensor, Tensor, float]:
     """Natural-gradient steps from the sites ``(g, Lam)`` (each ``(n,)``) to the optimum.
 
-    Returns the sites and the ELBO there. ``K`` includes the jitter; all float64, no graph.
+    ``ell(mu', v)``: the expected log-likelihood of each label under ``N(mu' + c, v)`` ``(n,)``
+    (the prior mean ``c`` and each label's edges and noise inside); ``post``: the posterior of
+    the sites (:func:`full_posterior` or :func:`sparse_posterior`). Returns the sites and the
+    ELBO there. All float64, no graph.
     """
     with torch.no_grad():
-        mu, Sigma, kl, _ = site_posterior(K, g, Lam)
-    v = torch.diagonal(Sigma).clamp_min(1e-12)
-    ell, gm, gv = _ell_and_grads(lik, y, c, mu, v)
-    elbo, rho = ell - float(kl), 1.0
+        mu, v, kl = post(g, Lam)
+    e, gm, gv = _ell_and_grads(ell, mu, v)
+    elbo, rho = e - float(kl), 1.0
     for _ in range(max_iter):
         Lam_t = -2.0 * gv
         g_t = gm + Lam_t * mu
         Lam_new = (1 - rho) * Lam + rho * Lam_t
         g_new = (1 - rho) * g + rho * g_t
         with torch.no_grad():
-            mu_n, Sigma_n, kl_n, _ = site_posterior(K, g_new, Lam_new)
-        v_n = torch.diagonal(Sigma_n).clamp_min(1e-12)
-        ell_n, gm_n, gv_n = _ell_and_grads(lik, y, c, mu_n, v_n)
-        elbo_n = ell_n - float(kl_n)
+            mu_n, v_n, kl_n = post(g_new, Lam_new)
+        e_n, gm_n, gv_n = _ell_and_grads(ell, mu_n, v_n)
+        elbo_n = e_n - float(kl_n)
         if elbo_n < elbo - 1e-12 and rho > 1e-3:
             rho *= 0.5  # the step overshot: shorter steps, same start
             continue
@@ -81,6 +129,22 @@ def solve_sites(lik: OrdinalLikelihood, y: Tensor, c: float, K: Tensor, g: Tenso
         if step < tol:
             break
     return g, Lam, elbo
+
+
+def cavity(mean: Tensor, var: Tensor, gm: Tensor, gv: Tensor) -> tuple[Tensor, Tensor]:
+    """Leave-one-out marginals ``(mean (n,), var (n,))``: each label's own site removed.
+
+    The site of label ``i`` at the fitted marginal ``N(m_i, v_i)`` has precision
+    ``Lam_i = -2 dE_i/dv_i`` and natural mean ``b_i = dE_i/dm_i + Lam_i m_i`` (exact at the full
+    VGP's optimum, the CVI fixed point); the cavity is ``N(m_i, v_i) / site_i`` (Vehtari et al.
+    2016, the approximate LOO of a latent GP). A non-positive cavity precision (possible for
+    the sparse model) is clamped.
+    """
+    Lam = -2.0 * gv
+    b = gm + Lam * mean
+    prec = (1.0 / var - Lam).clamp_min(1e-9)
+    v = 1.0 / prec
+    return v * (mean / var - b), v
 
 
 def sites_to_oa(K: Tensor, g: Tensor, Lam: Tensor) -> tuple[Tensor, Tensor]:

@@ -1,4 +1,5 @@
-"""Checks of the arrays handed to the reward model: shapes, finiteness, tier range."""
+"""Checks of the arrays handed to the reward models (``OrdinalGP`` and the baselines): shapes,
+finiteness, tier range, rater names. One set of rules for every model."""
 
 from __future__ import annotations
 
@@ -9,84 +10,117 @@ import numpy as np
 from ordirl_batch.errors import InputDataError
 
 
-def check_X(X: Any, d: int | None = None, name: str = "predict") -> np.ndarray:
-    """``X`` as a finite float64 array of shape ``(n, d)``."""
+def check_X(X: Any, d: int | None = None, name: str = "predict",
+            who: str = "OrdinalGP") -> np.ndarray:
+    """``X`` as a finite float64 array (a copy) of shape ``(n, d)``."""
     try:
         X = np.array(X, dtype=np.float64)
     except (TypeError, ValueError) as e:
-        raise InputDataError(f"OrdinalGP.{name}: X is not numeric ({e})") from None
+        raise InputDataError(f"{who}.{name}: X is not numeric ({e})") from None
     if X.ndim != 2 or X.shape[0] == 0 or X.shape[1] == 0:
         raise InputDataError(
-            f"OrdinalGP.{name}: X must have shape (n, d) with n, d >= 1, got {X.shape}"
+            f"{who}.{name}: X must have shape (n, d) with n, d >= 1, got {X.shape}"
         )
     if d is not None and X.shape[1] != d:
-        raise InputDataError(f"OrdinalGP.{name}: X has {X.shape[1]} columns, the model has {d}")
+        raise InputDataError(f"{who}.{name}: X has {X.shape[1]} columns, the model has {d}")
     bad = ~np.isfinite(X)
     if bad.any():
         row, col = np.argwhere(bad)[0]
-        raise InputDataError(f"OrdinalGP.{name}: X[{row}, {col}] = {X[row, col]} is not finite")
+        raise InputDataError(f"{who}.{name}: X[{row}, {col}] = {X[row, col]} is not finite")
     return X
 
 
 def check_xy(
-    X: Any, y: Any, n_classes: int, min_classes: int = 2, name: str = "fit"
+    X: Any, y: Any, n_classes: int | None, min_classes: int = 2, name: str = "fit",
+    who: str = "OrdinalGP",
 ) -> tuple[np.ndarray, np.ndarray]:
-    """``(X (n, d) float64, y (n,) int64)`` with tiers in ``0..C-1`` and at least ``min_classes``
-    distinct tiers (an ordinal model of one tier has nothing to learn)."""
-    X = check_X(X, None, name)
+    """``(X (n, d) float64, y (n,) int64)`` with tiers in ``0..C-1`` (any tier ``>= 0`` when
+    ``n_classes`` is None) and at least ``min_classes`` distinct tiers (an ordinal model of one
+    tier has nothing to learn; a preference model of one tier has no pair)."""
+    X = check_X(X, None, name, who)
     y_raw = np.asarray(y)
     if y_raw.ndim != 1 or y_raw.shape[0] != X.shape[0]:
         raise InputDataError(
-            f"OrdinalGP.{name}: y must have shape ({X.shape[0]},), got {y_raw.shape}"
+            f"{who}.{name}: y must have shape ({X.shape[0]},), got {y_raw.shape}"
         )
     if y_raw.dtype.kind == "f" and (~np.isfinite(y_raw)).any():
         i = int(np.argwhere(~np.isfinite(y_raw))[0, 0])
-        raise InputDataError(f"OrdinalGP.{name}: y[{i}] = {y_raw[i]} is not finite")
+        raise InputDataError(f"{who}.{name}: y[{i}] = {y_raw[i]} is not finite")
     if y_raw.dtype.kind not in "iuf" or (
         y_raw.dtype.kind == "f" and np.any(y_raw != np.round(y_raw))
     ):
         raise InputDataError(
-            f"OrdinalGP.{name}: y must hold integer tiers, got dtype {y_raw.dtype}"
+            f"{who}.{name}: y must hold integer tiers, got dtype {y_raw.dtype}"
         )
     y_int = y_raw.astype(np.int64)
-    out = (y_int < 0) | (y_int >= n_classes)
+    top = np.inf if n_classes is None else n_classes
+    out = (y_int < 0) | (y_int >= top)
     if out.any():
         i = int(np.argwhere(out)[0, 0])
-        raise InputDataError(
-            f"OrdinalGP.{name}: y[{i}] = {y_int[i]} is outside the tiers 0..{n_classes - 1}"
-        )
+        tiers = "0, 1, ..." if n_classes is None else f"0..{n_classes - 1}"
+        raise InputDataError(f"{who}.{name}: y[{i}] = {y_int[i]} is outside the tiers {tiers}")
     present = np.unique(y_int)
     if present.size < min_classes:
         raise InputDataError(
-            f"OrdinalGP.{name}: y holds only tier(s) {present.tolist()}; at least "
+            f"{who}.{name}: y holds only tier(s) {present.tolist()}; at least "
             f"{min_classes} distinct tiers are needed"
         )
     return X, y_int
 
 
-def check_hyperparameters(h: dict[str, Any], d: int) -> tuple[np.ndarray, float, float]:
-    """``(lengthscale (d,), outputscale, mean)`` from a :attr:`OrdinalGP.hyperparameters` dict."""
+def check_raters(raters: Any, n: int, name: str = "fit") -> list[str | None]:
+    """Rater names, one per label (``None`` or ``""``: unknown, the population), length ``n``."""
+    if raters is None:
+        return [None] * n
+    if isinstance(raters, str):
+        raise InputDataError(f"OrdinalGP.{name}: raters must be a sequence of {n} names, "
+                             f"got the single string {raters!r}")
+    names = list(np.asarray(raters, dtype=object).reshape(-1))
+    if len(names) != n:
+        raise InputDataError(f"OrdinalGP.{name}: raters has {len(names)} names, y has {n}")
+    out: list[str | None] = []
+    for i, r in enumerate(names):
+        if r is None or (isinstance(r, float) and np.isnan(r)) or r == "":
+            out.append(None)
+        elif isinstance(r, str | np.str_):
+            out.append(str(r))
+        else:
+            raise InputDataError(f"OrdinalGP.{name}: raters[{i}] = {r!r} is not a name")
+    return out
+
+
+def check_hyperparameters(h: dict[str, Any], d: int, n_classes: int) -> dict[str, Any]:
+    """The values of a :attr:`OrdinalGP.hyperparameters` dict, checked:
+    ``{"lengthscale" (d,), "outputscale", "mean", "sigma", "thresholds" (C - 1,),
+    "raters": {name: (offset, sigma)}}``. Thresholds default to the tier mid-values and raters
+    to none (dicts written before they were learnt)."""
     try:
         ls = np.asarray(h["lengthscale"], dtype=np.float64).reshape(-1)
         s = float(h["outputscale"])
         mean = float(h["mean"])
-    except (KeyError, TypeError, ValueError) as e:
+        sigma = float(h["sigma"])
+        edges = np.asarray(h.get("thresholds", np.arange(n_classes - 1) + 0.5),
+                           dtype=np.float64).reshape(-1)
+        raters = {str(k): (float(v["offset"]), float(v["sigma"]))
+                  for k, v in (h.get("raters") or {}).items()}
+    except (KeyError, TypeError, ValueError, AttributeError) as e:
         raise InputDataError(
-            f"OrdinalGP: hyperparameters need lengthscale, outputscale and mean ({e!r})"
+            f"OrdinalGP: hyperparameters need lengthscale, outputscale, mean and sigma ({e!r})"
         ) from None
     if ls.shape != (d,):
         raise InputDataError(
             f"OrdinalGP: hyperparameters lengthscale has {ls.size} values, X has {d} columns"
         )
-    if not (
-        np.all(np.isfinite(ls))
-        and np.all(ls > 0)
-        and np.isfinite(s)
-        and s > 0
-        and np.isfinite(mean)
-    ):
+    values = [*ls, s, sigma, *(v for pair in raters.values() for v in pair)]
+    positive = [*ls, s, sigma, *(p[1] for p in raters.values())]
+    if not (np.all(np.isfinite(values)) and np.all(np.array(positive) > 0)
+            and np.isfinite(mean)):
         raise InputDataError(
             f"OrdinalGP: hyperparameters must be finite and positive, got "
-            f"lengthscale={ls.tolist()}, outputscale={s}, mean={mean}"
+            f"lengthscale={ls.tolist()}, outputscale={s}, mean={mean}, sigma={sigma}"
         )
-    return ls, s, mean
+    if edges.shape != (n_classes - 1,) or not np.all(np.diff(edges) > 0):
+        raise InputDataError(f"OrdinalGP: hyperparameters thresholds must be {n_classes - 1} "
+                             f"increasing values, got {edges.tolist()}")
+    return {"lengthscale": ls, "outputscale": s, "mean": mean, "sigma": sigma,
+            "thresholds": edges, "raters": raters}

@@ -102,18 +102,25 @@ class OrdinalLikelihood(_OneDimensionalLikelihood):
 
     # --- the density ----------
 
-    def _log_prob_scaled(self, y: Tensor, f: Tensor, scale: Tensor | float) -> Tensor:
+    def _log_prob_scaled(self, y: Tensor, f: Tensor, scale: Tensor | float,
+                         edges: Tensor | None = None) -> Tensor:
         """``log(Phi((a_y - f)/s) - Phi((a_{y-1} - f)/s))``, broadcasting ``y`` against ``f``.
 
-        The infinite end edges are replaced by a finite dummy where they are masked out, so that no
-        ``inf - inf`` (and no NaN gradient) appears in the branch ``torch.where`` discards.
+        ``edges``: the bin edges, ``(C - 1,)`` or one row per label ``(..., C - 1)`` whose
+        leading shape broadcasts against ``y`` and ``f`` (a rater's offset shifts its row);
+        ``self.edges`` when None. The infinite end edges are replaced by a finite dummy where
+        they are masked out, so that no ``inf - inf`` (and no NaN gradient) appears in the
+        branch ``torch.where`` discards.
         """
         C = self.n_classes
         y = y.long()
-        edges = self.edges.to(f.dtype)
-        y_b = torch.broadcast_to(y, torch.broadcast_shapes(y.shape, f.shape))
-        upper = edges[y_b.clamp(max=C - 2)]  # a_y, valid unless y == C - 1
-        lower = edges[(y_b - 1).clamp(min=0)]  # a_{y-1}, valid unless y == 0
+        edges = (self.edges if edges is None else edges).to(f.dtype)
+        shape = torch.broadcast_shapes(y.shape, f.shape, edges.shape[:-1])
+        y_b = torch.broadcast_to(y, shape)
+        e_b = torch.broadcast_to(edges, shape + (C - 1,))
+        pick = lambda i: torch.gather(e_b, -1, i.unsqueeze(-1)).squeeze(-1)  # noqa: E731
+        upper = pick(y_b.clamp(max=C - 2))  # a_y, valid unless y == C - 1
+        lower = pick((y_b - 1).clamp(min=0))  # a_{y-1}, valid unless y == 0
         is_bottom, is_top = y_b == 0, y_b == C - 1
         upper = torch.where(is_top, lower + 1.0, upper)
         lower = torch.where(is_bottom, upper - 1.0, lower)
@@ -124,19 +131,27 @@ class OrdinalLikelihood(_OneDimensionalLikelihood):
         top = torch.special.log_ndtr(-z_lo)  # Eq. (3): 1 - Phi(z) = Phi(-z)
         return torch.where(is_bottom, bottom, torch.where(is_top, top, middle))
 
-    def log_prob(self, y: Tensor, f: Tensor) -> Tensor:
-        """``log p(o = y | f)``, Eqs. (1)-(3); ``y`` integer tiers broadcast against ``f``."""
-        return self._log_prob_scaled(y, f, self.sigma)
+    def log_prob(self, y: Tensor, f: Tensor, edges: Tensor | None = None,
+                 sigma: Tensor | float | None = None) -> Tensor:
+        """``log p(o = y | f)``, Eqs. (1)-(3); ``y`` integer tiers broadcast against ``f``.
 
-    def log_probs_all(self, f: Tensor, scale: Tensor | float | None = None) -> Tensor:
-        """Log-probabilities of every tier, shape ``f.shape + (C,)``."""
+        ``edges`` ``(C - 1,)`` or ``(n, C - 1)`` and ``sigma`` (scalar or ``(n,)``) override the
+        likelihood's own (per-label values of a fit with raters or learnt edges).
+        """
+        return self._log_prob_scaled(y, f, self.sigma if sigma is None else sigma, edges)
+
+    def log_probs_all(self, f: Tensor, scale: Tensor | float | None = None,
+                      edges: Tensor | None = None) -> Tensor:
+        """Log-probabilities of every tier, shape ``f.shape + (C,)``; ``edges`` as in
+        :meth:`log_prob` with one row per element of ``f``."""
         classes = torch.arange(self.n_classes, device=f.device)
         s = (
             self.sigma
             if scale is None
-            else (scale.unsqueeze(-1) if torch.is_tensor(scale) else scale)
+            else (scale.unsqueeze(-1) if torch.is_tensor(scale) and scale.dim() else scale)
         )
-        return self._log_prob_scaled(classes, f.unsqueeze(-1), s)
+        e = None if edges is None else (edges.unsqueeze(-2) if edges.dim() > 1 else edges)
+        return self._log_prob_scaled(classes, f.unsqueeze(-1), s, e)
 
     def forward(self, function_samples: Tensor, *args: Any, **kwargs: Any) -> Categorical:
         """``p(o | f)`` for each sample, a categorical over the ``C`` tiers."""
@@ -145,22 +160,27 @@ class OrdinalLikelihood(_OneDimensionalLikelihood):
     # --- integrals against a Gaussian over f ----------
 
     def expected_log_prob(
-        self, observations: Tensor, function_dist: Any, *args: Any, **kwargs: Any
+        self, observations: Tensor, function_dist: Any, *args: Any,
+        edges: Tensor | None = None, sigma: Tensor | float | None = None, **kwargs: Any
     ) -> Tensor:
         """``E_{N(f; mu, v)}[log p(o | f)]`` by Gauss-Hermite quadrature on the stable log-density.
 
         ``function_dist`` is anything with ``.mean`` and ``.variance`` (a diagonal
-        ``MultivariateNormal`` or a ``torch.distributions.Normal``), shape ``(n,)``.
+        ``MultivariateNormal`` or a ``torch.distributions.Normal``), shape ``(n,)``;
+        ``edges``/``sigma`` as in :meth:`log_prob`.
         """
-        return self.quadrature(lambda f: self.log_prob(observations, f), function_dist)
+        return self.quadrature(lambda f: self.log_prob(observations, f, edges, sigma),
+                               function_dist)
 
-    def marginal_log_probs(self, mean: Tensor, var: Tensor) -> Tensor:
+    def marginal_log_probs(self, mean: Tensor, var: Tensor, edges: Tensor | None = None,
+                           sigma: Tensor | float | None = None) -> Tensor:
         """Closed-form ``log p(o = k)`` under ``f ~ N(mean, var)``, shape ``mean.shape + (C,)``.
 
         ``p(o=k) = Phi((a_k - mu)/s) - Phi((a_{k-1} - mu)/s)`` with ``s = sqrt(sigma^2 + v)``.
         """
-        s = torch.sqrt(self.sigma**2 + var)
-        return self.log_probs_all(mean, s)
+        sig = self.sigma if sigma is None else sigma
+        s = torch.sqrt(sig**2 + var)
+        return self.log_probs_all(mean, s, edges)
 
     def marginal(self, function_dist: Any, *args: Any, **kwargs: Any) -> Categorical:
         """The predictive distribution over tiers (closed form; probabilities sum to 1)."""
@@ -168,8 +188,10 @@ class OrdinalLikelihood(_OneDimensionalLikelihood):
         return Categorical(probs=log_p.exp())
 
     def log_marginal(
-        self, observations: Tensor, function_dist: Any, *args: Any, **kwargs: Any
+        self, observations: Tensor, function_dist: Any, *args: Any,
+        edges: Tensor | None = None, sigma: Tensor | float | None = None, **kwargs: Any
     ) -> Tensor:
         """``log p(o = observations)`` under ``function_dist`` (closed form)."""
-        s = torch.sqrt(self.sigma**2 + function_dist.variance)
-        return self._log_prob_scaled(observations, function_dist.mean, s)
+        sig = self.sigma if sigma is None else sigma
+        s = torch.sqrt(sig**2 + function_dist.variance)
+        return self._log_prob_scaled(observations, function_dist.mean, s, edges)

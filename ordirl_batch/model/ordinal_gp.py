@@ -1,37 +1,41 @@
 """The ordinal GP reward model ``r(z)`` of Sec. II-B: a variational GP with the ordinal likelihood.
 
-Up to ``max_full`` labels the inducing inputs are the training inputs (GPflow's VGP, which the
-paper used [17], fitted in Opper and Archambeau's form); above, ``n_inducing`` learned inducing
-inputs (SVGP) keep the cost linear in the data. Kernel: Matern 3/2 with ARD lengthscales
-initialised at a tenth of each input dimension's span (Sec. IV). Prior mean: the middle tier
-``(C - 1)/2``, so that neither end tier is the default. Full VGP: L-BFGS-B over the
-hyperparameters on the profiled ELBO (the variational part solved inside each evaluation by
-natural-gradient CVI steps, then polished); sparse SVGP: hyperparameters and variational
-parameters jointly by L-BFGS-B. Both from several seeded starts, with log-normal priors and
-bounds on the output scale and lengthscales (the overshoot outside the end tiers is the main
-error in small data, ``../shared/DESIGN.md``).
+Up to ``max_full`` labels the posterior is GPflow's VGP over the training inputs (the paper's
+[17]); above, ``n_inducing`` fixed inducing inputs (sparse SVGP) keep the cost linear in the data.
+Kernel: Matern 3/2 with ARD lengthscales initialised at a tenth of each input's span (Sec. IV;
+``kernel=`` chooses Matern 5/2 or the RBF). Prior mean: the middle tier ``(C - 1)/2``.
+
+Identifiability by design (``params.py``): the probit noise ``sigma`` is learnt with the kernel
+(``sigma=`` a number holds it fixed); for ``C >= 4`` the inner bin edges are learnt, ordered, the
+outer two pinned at ``0.5`` and ``C - 1.5`` (Chu and Ghahramani 2005); priors follow from the tier
+scale; the output scale is bounded at a prior sd of the tier range. With ``raters=`` each rater
+with at least ``min_rater_labels`` labels gets its own noise and edge offset, shrunk to the
+population by a hierarchical prior; the others are the population.
+:meth:`OrdinalGP.paper_faithful` is the paper's fit (sigma 0.25, fixed edges, no priors).
 """
 
 from __future__ import annotations
 
 import math
+from collections import Counter
 from typing import Any
 
 import numpy as np
 import torch
 from torch import Tensor
 
-from ordirl_batch.constants import DEFAULT_SIGMA
 from ordirl_batch.errors import InputDataError, ModelError
 from ordirl_batch.model import cvi as CVI
 from ordirl_batch.model import fitting as FT
 from ordirl_batch.model import variational as V
-from ordirl_batch.model.data import check_hyperparameters, check_X, check_xy
+from ordirl_batch.model.data import check_hyperparameters, check_raters, check_X, check_xy
+from ordirl_batch.model.kernel import DEFAULT_KERNEL, get_kernel
 from ordirl_batch.model.likelihood import Gauss, OrdinalLikelihood
 from ordirl_batch.model.optim import single_thread
-from ordirl_batch.model.params import Packing
+from ordirl_batch.model.params import PAPER_SIGMA, Hyper, HyperSpec, fixed_hyper
 
 F64 = torch.float64
+MISLABEL_P = 0.1  # a label whose tier has a probability below this is flagged
 
 
 class OrdinalGP:
@@ -39,50 +43,98 @@ class OrdinalGP:
 
     Args:
         n_classes: number of tiers ``C``.
-        sigma: probit noise (Sec. IV: 0.25); ``hyperparameters["sigma"]`` wins when given.
-        seed: seeds the restarts and the choice of initial inducing inputs.
+        sigma: probit noise held fixed at this value; None (default) learns it.
+        seed: seeds the restarts and the choice of inducing inputs.
         hyperparameters: a dict as returned by :attr:`hyperparameters`; when given, those values
             are held fixed and only the variational parameters are fitted.
+        learn_thresholds: learn the inner bin edges (``C >= 4``; the outer two stay pinned).
+        priors: the tier-scale priors of ``params.py`` (False: none, a wide box only).
+        kernel: ``"matern32"`` (Sec. IV), ``"matern52"`` or ``"rbf"``.
+        min_rater_labels: a rater with fewer labels is treated as the population.
         n_restarts: starts of the hyperparameter fit (the first at the paper's initialisation).
         max_iter: L-BFGS-B iterations per start.
         max_full: largest training set fitted as a full VGP; above it, sparse SVGP.
         n_inducing: inducing inputs of the sparse model.
-        condition_max_iter: L-BFGS-B iterations of :meth:`condition_on`.
+        condition_max_iter: iterations of :meth:`condition_on`.
         num_quadrature: Gauss-Hermite nodes of the expected log-likelihood.
     """
 
-    def __init__(self, n_classes: int, sigma: float = DEFAULT_SIGMA, seed: int = 0, *,
-                 hyperparameters: dict[str, Any] | None = None, n_restarts: int = 2,
-                 max_iter: int = 200, max_full: int = 300, n_inducing: int = 100,
-                 condition_max_iter: int = 50, num_quadrature: int = 20) -> None:
+    def __init__(self, n_classes: int, sigma: float | None = None, seed: int = 0, *,
+                 hyperparameters: dict[str, Any] | None = None, learn_thresholds: bool = True,
+                 priors: bool = True, kernel: str = DEFAULT_KERNEL, min_rater_labels: int = 5,
+                 n_restarts: int = 2, max_iter: int = 200, max_full: int = 300,
+                 n_inducing: int = 100, condition_max_iter: int = 50,
+                 num_quadrature: int = 20) -> None:
+        if sigma is not None and not (math.isfinite(sigma) and sigma > 0):
+            raise InputDataError(f"OrdinalGP: sigma must be a positive number or None (learnt), "
+                                 f"got {sigma!r}")
         if hyperparameters is not None:
-            sigma = float(hyperparameters.get("sigma", sigma))
-        self.likelihood = OrdinalLikelihood(n_classes, sigma, num_quadrature)
-        self.n_classes, self.sigma, self.seed = int(n_classes), float(sigma), int(seed)
+            kernel = str(hyperparameters.get("kernel", kernel))
+        self.kernel_name, self._kernel = kernel, get_kernel(kernel)
+        self.likelihood = OrdinalLikelihood(n_classes, PAPER_SIGMA if sigma is None else sigma,
+                                            num_quadrature)
+        self.n_classes, self.seed = int(n_classes), int(seed)
+        self.sigma_fixed = None if sigma is None else float(sigma)
         self.fixed = None if hyperparameters is None else dict(hyperparameters)
+        self.learn_thresholds, self.priors = bool(learn_thresholds), bool(priors)
+        self.min_rater_labels = max(1, int(min_rater_labels))
         self.n_restarts, self.max_iter = max(1, int(n_restarts)), int(max_iter)
         self.max_full, self.n_inducing = int(max_full), int(n_inducing)
         self.condition_max_iter, self.num_quadrature = int(condition_max_iter), int(num_quadrature)
         self.elbo: float | None = None
         self._fitted = False
 
+    @classmethod
+    def paper_faithful(cls, n_classes: int, seed: int = 0, **kw: Any) -> OrdinalGP:
+        """The paper's fit (Sec. IV): sigma fixed at 0.25, edges at the tier mid-values, no
+        hyperpriors (the comparison GPflow's VGP + ``Ordinal`` also makes)."""
+        return cls(n_classes, PAPER_SIGMA, seed, learn_thresholds=False, priors=False, **kw)
+
     def _options(self) -> dict[str, Any]:
-        return dict(n_restarts=self.n_restarts, max_iter=self.max_iter, max_full=self.max_full,
+        return dict(learn_thresholds=self.learn_thresholds, priors=self.priors,
+                    kernel=self.kernel_name, min_rater_labels=self.min_rater_labels,
+                    n_restarts=self.n_restarts, max_iter=self.max_iter, max_full=self.max_full,
                     n_inducing=self.n_inducing, condition_max_iter=self.condition_max_iter,
                     num_quadrature=self.num_quadrature)
 
+    # --- what was learnt ----------
+
+    @property
+    def sigma(self) -> float:
+        """The population's probit noise (learnt, or as given)."""
+        if self._fitted:
+            return float(self._h.sigma)
+        return PAPER_SIGMA if self.sigma_fixed is None else self.sigma_fixed
+
     @property
     def hyperparameters(self) -> dict[str, Any]:
-        """``{"lengthscale": [d floats], "outputscale", "mean", "sigma", "n_classes"}``."""
+        """``{"lengthscale": [d], "outputscale", "mean", "sigma", "n_classes", "kernel",
+        "thresholds": [C - 1], "raters": {name: {"offset", "sigma"}}}`` (modelled raters)."""
         self._require_fit()
-        return {"lengthscale": self._ls.tolist(), "outputscale": float(self._os),
-                "mean": self._pb.mean, "sigma": self.sigma, "n_classes": self.n_classes}
+        h = self._h
+        raters = {name: {"offset": float(h.offset[i]), "sigma": float(h.rsigma[i])}
+                  for i, name in enumerate(self._rater_names)}
+        return {"lengthscale": h.ls.tolist(), "outputscale": float(h.s),
+                "mean": self._pb.mean, "sigma": float(h.sigma), "n_classes": self.n_classes,
+                "kernel": self.kernel_name, "thresholds": h.edges.tolist(), "raters": raters}
+
+    @property
+    def rater_effects(self) -> dict[str, dict[str, Any]]:
+        """``{name: {"offset" (tiers; > 0 a strict rater), "sigma", "n", "pooled"}}`` of every
+        named rater of the fit; ``pooled`` raters had too few labels and are the population."""
+        self._require_fit()
+        out: dict[str, dict[str, Any]] = {}
+        for name, n in sorted(self._rater_counts.items()):
+            offset, sigma = self._rater_values(name)
+            out[name] = {"offset": offset, "sigma": sigma, "n": int(n),
+                         "pooled": name not in self._rater_names}
+        return out
 
     @property
     def sparse(self) -> bool:
-        """True when fitted with learned inducing inputs (more than ``max_full`` labels)."""
+        """True when fitted with inducing inputs (more than ``max_full`` labels)."""
         self._require_fit()
-        return self._kind == "whitened"
+        return self._kind == "sparse"
 
     @property
     def n_train(self) -> int:
@@ -91,79 +143,99 @@ class OrdinalGP:
 
     # --- fitting ----------
 
-    def _problem(self, X: np.ndarray, y: np.ndarray, mean: float,
-                 span: np.ndarray | None = None) -> FT.Problem:
+    def _problem(self, X: np.ndarray, y: np.ndarray, rater: np.ndarray, mean: float,
+                 spec: HyperSpec, span: np.ndarray | None = None) -> FT.Problem:
         if span is None:
             span = X.max(0) - X.min(0)
             span = np.where(span > 0, span, 1.0)
-        s0 = ((self.n_classes - 1) / 4.0) ** 2  # prior median sd: a quarter of the tier range
         return FT.Problem(torch.as_tensor(X, dtype=F64), torch.as_tensor(y, dtype=torch.int64),
-                          self.likelihood, float(mean), span, s0, self.fixed is None)
+                          torch.as_tensor(rater, dtype=torch.int64), self.likelihood,
+                          float(mean), span, self._kernel, spec)
 
-    def fit(self, X: np.ndarray, y: np.ndarray) -> OrdinalGP:
-        """Fit to ``X`` ``(n, d)`` and integer tiers ``y`` ``(n,)``; returns ``self``."""
+    def fit(self, X: np.ndarray, y: np.ndarray, raters: Any = None) -> OrdinalGP:
+        """Fit to ``X`` ``(n, d)`` and integer tiers ``y`` ``(n,)``; ``raters``: ``n`` names
+        (strings; None for unknown). Returns ``self``."""
         with single_thread():
-            return self._fit(X, y)
+            return self._fit(X, y, raters)
 
-    def _fit(self, X: np.ndarray, y: np.ndarray) -> OrdinalGP:
+    def _fit(self, X: np.ndarray, y: np.ndarray, raters: Any) -> OrdinalGP:
         X, y = check_xy(X, y, self.n_classes)
+        names = check_raters(raters, len(y))
         n, d = X.shape
+        C = self.n_classes
         rng = np.random.default_rng(self.seed)
+        counts = Counter(r for r in names if r is not None)
         if self.fixed is not None:
-            ls, s, mean = check_hyperparameters(self.fixed, d)
-            pb = self._problem(X, y, mean)
-            starts = [(np.log(ls), math.log(s))]
+            v = check_hyperparameters(self.fixed, d, C)
+            modelled = list(v["raters"])
         else:
-            pb = self._problem(X, y, 0.5 * (self.n_classes - 1))
-            starts = FT.starts_for(pb.span, pb.s0, self.n_restarts, rng)
+            modelled = sorted(r for r, k in counts.items() if k >= self.min_rater_labels)
+            if len(modelled) < 2:
+                modelled = []  # one rater is the population
+        index = {r: i for i, r in enumerate(modelled)}
+        rater = np.array([index.get(r, -1) if r is not None else -1 for r in names], np.int64)
         sparse = n > self.max_full
-        if not sparse and self.fixed is not None:
-            alpha, lam = FT.solve_full(pb, torch.as_tensor(ls, dtype=F64),
-                                       torch.tensor(s, dtype=F64),
-                                       max_iter=self.max_iter)
-            self._set_state(pb, "oa", alpha, lam, X, ls, s)
-            return self
-        if not sparse:
-            best = FT.fit_full(pb, starts, self.max_iter)
-            self._set_state(pb, "oa", best.v1, best.v2, X, np.exp(best.log_ls),
-                            math.exp(best.log_os))
-            return self
-        M = min(self.n_inducing, n)
-        Zu0 = X[np.sort(rng.choice(n, M, replace=False))]
-        pack = Packing(M, d, learn_hyper=self.fixed is None, learn_inducing=True)
-        best = FT.fit_from_starts(pb, pack, Zu0, starts, self.max_iter)
-        ls_s = (np.exp(best.log_ls), math.exp(best.log_os))
+        Zu = (torch.as_tensor(FT.inducing_inputs(X, min(self.n_inducing, n), rng), dtype=F64)
+              if sparse else None)
         if self.fixed is not None:
-            ls_s = (ls, s)  # exactly as given
-        self._set_state(pb, pack.kind, best.v1, best.v2, best.Zu, *ls_s)
+            spec = HyperSpec(d, C, len(modelled), v["sigma"], False, False)
+            pb = self._problem(X, y, rater, v["mean"], spec)
+            offs = np.array([v["raters"][r][0] for r in modelled])
+            sigs = np.array([v["raters"][r][1] for r in modelled])
+            h = fixed_hyper(v["lengthscale"], v["outputscale"], v["sigma"], v["thresholds"],
+                            offs, sigs)
+            g = Lam = None
+        else:
+            spec = HyperSpec(d, C, len(modelled), self.sigma_fixed, self.learn_thresholds,
+                             self.priors)
+            pb = self._problem(X, y, rater, 0.5 * (C - 1), spec)
+            starts = FT.starts_for(pb.span, C, self.n_restarts, rng)
+            best = FT.fit_hyper(pb, starts, self.max_iter, Zu)
+            h, g, Lam = best.h, best.g, best.Lam
+        self._rater_names, self._rater_counts = modelled, dict(counts)
+        if sparse:
+            _, _, g, Lam = FT.solve_sparse(pb, Zu, h, g, Lam)
+            self._set_state(pb, "sparse", h, g, Lam, Zu)
+        else:
+            alpha, lam = FT.solve_full(pb, h, g, Lam, max_iter=self.max_iter)
+            self._set_state(pb, "full", h, alpha, lam, pb.X)
         return self
 
-    def _set_state(self, pb: FT.Problem, kind: str, v1: Any, v2: Any, Zu: Any, ls: Any,
-                   s: Any) -> None:
-        """Store the fitted parameters (``ls`` and ``s`` not in log space) and the whitened form
-        used for prediction."""
-        self._pb, self._kind = pb, kind
+    def _set_state(self, pb: FT.Problem, kind: str, h: Hyper, v1: Any, v2: Any,
+                   Zu: Any) -> None:
+        """Store the fit: ``(v1, v2)`` are Opper and Archambeau's ``(a, lam)`` (``"full"``) or
+        the sites ``(g, Lam)`` (``"sparse"``); the whitened form is derived for prediction."""
+        self._pb, self._kind, self._h = pb, kind, h.detached()
         self._v1, self._v2 = torch.as_tensor(v1, dtype=F64), torch.as_tensor(v2, dtype=F64)
         self._Zu = torch.as_tensor(Zu, dtype=F64)
-        self._ls, self._os = torch.as_tensor(ls, dtype=F64), torch.as_tensor(s, dtype=F64)
+        h = self._h
+        # The likelihood object carries the population's learnt values, so that code reading
+        # ``model.likelihood`` (the view, the acquisition) sees the fitted noise and edges.
+        self.likelihood.sigma = float(h.sigma)
+        self.likelihood.edges = h.edges.clone()
         with torch.no_grad():
-            self._L = V.chol_kuu(self._Zu, self._ls, self._os)
-            self._q_mu, self._q_sqrt = FT.to_whitened(pb, kind, self._v1, self._v2, self._Zu,
-                                                      self._ls, self._os)
-            self.elbo = float(FT.elbo(pb, kind, self._v1, self._v2, self._Zu, self._ls, self._os))
+            self._L = V.chol_kuu(self._Zu, h.ls, h.s, self._kernel)
+            if kind == "full":
+                self._q_mu, self._q_sqrt = FT.full_to_whitened(pb, h, self._v1, self._v2)
+                self.elbo = float(FT.elbo_full(pb, h, self._v1, self._v2))
+            else:
+                A, kdiag = FT._sparse_parts(pb, self._Zu, h)
+                _, _, _, self._q_mu, self._q_sqrt = CVI.sparse_site_posterior(
+                    A, kdiag, self._v1, self._v2)
+                self.elbo = float(FT.elbo_sparse(pb, self._Zu, h, self._q_mu, self._q_sqrt))
         self._fitted = True
 
     # --- the kriging believer ----------
 
     def condition_on(self, X_new: np.ndarray, y_new: np.ndarray,
                      max_iter: int | None = None) -> OrdinalGP:
-        """A new fitted model with ``(X_new, y_new)`` added, hyperparameters held fixed.
+        """A new fitted model with ``(X_new, y_new)`` added (labelled by the population),
+        hyperparameters held fixed.
 
-        Only the variational parameters are re-optimised (at most ``max_iter`` steps, by default
-        ``condition_max_iter``),
-        warm-started from this model's posterior: for the full VGP, the new points start with a
-        near-zero site precision, which is this model's predictive distribution there. The
-        sparse model keeps its inducing inputs.
+        Only the variational part is re-optimised (at most ``max_iter`` steps, by default
+        ``condition_max_iter``), warm-started from this model's posterior: the new points start
+        with a zero site, which is this model's predictive distribution there. The sparse model
+        keeps its inducing inputs.
         """
         with single_thread():
             return self._condition_on(X_new, y_new, max_iter)
@@ -173,31 +245,32 @@ class OrdinalGP:
         self._require_fit()
         X_new, y_new = check_xy(X_new, y_new, self.n_classes, min_classes=1, name="condition_on")
         check_X(X_new, self._pb.X.shape[1], "condition_on")
-        new = OrdinalGP(self.n_classes, self.sigma, self.seed,
-                        hyperparameters=self.hyperparameters, **self._options())
+        new = self._like_me()
         X = np.vstack([self._pb.X.numpy(), X_new])
         y = np.concatenate([self._pb.y.numpy(), y_new])
-        pb = new._problem(X, y, self._pb.mean, self._pb.span)
         m = X_new.shape[0]
+        rater = np.concatenate([self._pb.rater.numpy(), np.full(m, -1, np.int64)])
+        pb = new._problem(X, y, rater, self._pb.mean, self._pb.spec, self._pb.span)
         budget = self.condition_max_iter if max_iter is None else int(max_iter)
-        if self._kind == "oa":
+        zeros = torch.zeros(m, dtype=F64)
+        new._rater_names, new._rater_counts = self._rater_names, self._rater_counts
+        if self._kind == "full":
             with torch.no_grad():
-                K_old = FT.kernel_with_jitter(self._pb.X, self._ls, self._os)
+                K_old = FT.kernel_with_jitter(self._pb, self._h.ls, self._h.s)
                 g, Lam = CVI.oa_to_sites(K_old, self._v1, self._v2)
-            # The new points enter with zero sites: the start is this model's predictive.
-            zeros = torch.zeros(m, dtype=F64)
-            alpha, lam = FT.solve_full(pb, self._ls, self._os, torch.cat([g, zeros]),
+            alpha, lam = FT.solve_full(pb, self._h, torch.cat([g, zeros]),
                                        torch.cat([Lam, zeros]), budget)
-            new._set_state(pb, "oa", alpha, lam, X, self._ls, self._os)
+            new._set_state(pb, "full", self._h, alpha, lam, X)
             return new
-        v1, v2, Zu = self._v1.numpy(), self._v2.numpy(), self._Zu.numpy()
-        log_ls, log_os = np.log(self._ls.numpy()), math.log(float(self._os))
-        pack = Packing(Zu.shape[0], X.shape[1], learn_hyper=False, learn_inducing=False)
-        x0 = pack.pack(v1, v2, Zu, log_ls, log_os, fixed=True)
-        x, _ = FT.optimise(pb, pack, x0, Zu, log_ls, log_os, budget, fixed=True)
-        v1, v2, _, _, _ = pack.unpack_np(x, Zu, log_ls, log_os, fixed=True)
-        new._set_state(pb, self._kind, v1, v2, Zu, self._ls, self._os)
+        _, _, g, Lam = FT.solve_sparse(pb, self._Zu, self._h, torch.cat([self._v1, zeros]),
+                                       torch.cat([self._v2, zeros]), max(budget, 1))
+        new._set_state(pb, "sparse", self._h, g, Lam, self._Zu)
         return new
+
+    def _like_me(self) -> OrdinalGP:
+        """An unfitted model with this one's hyperparameters held and all its options."""
+        return OrdinalGP(self.n_classes, self.sigma_fixed, self.seed,
+                         hyperparameters=self.hyperparameters, **self._options())
 
     # --- prediction ----------
 
@@ -213,7 +286,8 @@ class OrdinalGP:
                 f"posterior_torch: Z must be a float64 tensor of shape (m, {d}), "
                 f"got {getattr(Z, 'dtype', type(Z))} {tuple(getattr(Z, 'shape', ()))}"
             )
-        mean, var = V.marginals(Z, self._Zu, self._L, self._q_mu, self._q_sqrt, self._ls, self._os)
+        mean, var = V.marginals(Z, self._Zu, self._L, self._q_mu, self._q_sqrt, self._h.ls,
+                                self._h.s, self._kernel)
         return mean + self._pb.mean, var
 
     def predict(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -224,26 +298,78 @@ class OrdinalGP:
             mean, var = self.posterior_torch(torch.as_tensor(X, dtype=F64))
         return mean.numpy(), var.numpy()
 
-    def predict_proba(self, X: np.ndarray) -> np.ndarray:
-        """Closed-form tier probabilities at ``X``, shape ``(m, C)``; rows sum to 1."""
+    def _rater_values(self, rater: str | None) -> tuple[float, float]:
+        """``(offset, sigma)`` of ``rater`` (the population's for None or a pooled rater)."""
+        if rater is None or rater not in self._rater_names:
+            if rater is not None and rater not in self._rater_counts:
+                known = ", ".join(sorted(self._rater_counts)) or "none"
+                raise InputDataError(f"OrdinalGP: unknown rater {rater!r} (raters of the fit: "
+                                     f"{known})")
+            return 0.0, float(self._h.sigma)
+        i = self._rater_names.index(rater)
+        return float(self._h.offset[i]), float(self._h.rsigma[i])
+
+    def _rater_likelihood(self, rater: str | None) -> tuple[Tensor, float]:
+        offset, sigma = self._rater_values(rater)
+        return self._h.edges + offset, sigma
+
+    def predict_proba(self, X: np.ndarray, rater: str | None = None) -> np.ndarray:
+        """Closed-form tier probabilities at ``X``, shape ``(m, C)``; rows sum to 1. ``rater``:
+        that rater's probabilities (its edges and noise); None: the population's."""
+        self._require_fit()
+        edges, sigma = self._rater_likelihood(rater)
         mean, var = self.predict(X)
         with torch.no_grad():
-            logp = self.likelihood.marginal_log_probs(torch.as_tensor(mean), torch.as_tensor(var))
+            logp = self.likelihood.marginal_log_probs(torch.as_tensor(mean), torch.as_tensor(var),
+                                                      edges=edges, sigma=sigma)
         return logp.exp().numpy()
 
-    def expected_tier(self, X: np.ndarray) -> np.ndarray:
+    def expected_tier(self, X: np.ndarray, rater: str | None = None) -> np.ndarray:
         """``E[o] = sum_k k p(o = k)`` at ``X``, shape ``(m,)``."""
-        return self.predict_proba(X) @ np.arange(self.n_classes, dtype=np.float64)
+        return self.predict_proba(X, rater) @ np.arange(self.n_classes, dtype=np.float64)
 
-    def log_predictive(self, X: np.ndarray, y: np.ndarray) -> np.ndarray:
+    def log_predictive(self, X: np.ndarray, y: np.ndarray,
+                       rater: str | None = None) -> np.ndarray:
         """``log p(o = y_i | x_i)`` under the predictive marginal, shape ``(m,)``."""
+        self._require_fit()
         X, y = check_xy(X, y, self.n_classes, min_classes=1, name="log_predictive")
+        edges, sigma = self._rater_likelihood(rater)
         mean, var = self.predict(X)
         with torch.no_grad():
             lp = self.likelihood.log_marginal(
-                torch.as_tensor(y), Gauss(torch.as_tensor(mean), torch.as_tensor(var))
-            )
+                torch.as_tensor(y), Gauss(torch.as_tensor(mean), torch.as_tensor(var)),
+                edges=edges, sigma=sigma)
         return lp.numpy()
+
+    # --- per-label diagnostics ----------
+
+    def diagnostics(self) -> dict[str, np.ndarray]:
+        """Per training label, each ``(n,)``, under the label's own rater:
+        ``expected_tier``, ``p_given`` (probability of the given tier), ``loo_log_lik``
+        (leave-one-out predictive ``log p(given tier)``, :func:`cvi.cavity`), ``p_given_loo``
+        and ``mislabel`` (``p_given_loo < 0.1``: the label is unlikely once the model has not
+        seen it)."""
+        self._require_fit()
+        pb, h = self._pb, self._h
+        edges, sigma = h.per_point(pb.rater)
+        with torch.no_grad():
+            mean, var = self.posterior_torch(pb.X)
+            logp = self.likelihood.marginal_log_probs(mean, var, edges=edges, sigma=sigma)
+        ell = lambda m, v: self.likelihood.expected_log_prob(  # noqa: E731
+            pb.y, Gauss(m, v), edges=edges, sigma=sigma)
+        with torch.enable_grad():
+            m_ = mean.detach().requires_grad_(True)
+            v_ = var.detach().requires_grad_(True)
+            gm, gv = torch.autograd.grad(ell(m_, v_).sum(), (m_, v_))
+        with torch.no_grad():
+            cm, cv = CVI.cavity(mean, var, gm, gv)
+            loo = self.likelihood.log_marginal(pb.y, Gauss(cm, cv), edges=edges, sigma=sigma)
+        p = logp.exp().numpy()
+        y = pb.y.numpy()
+        p_loo = np.exp(loo.numpy())
+        return {"expected_tier": p @ np.arange(self.n_classes, dtype=np.float64),
+                "p_given": p[np.arange(len(y)), y], "loo_log_lik": loo.numpy(),
+                "p_given_loo": p_loo, "mislabel": p_loo < MISLABEL_P}
 
     def _require_fit(self) -> None:
         if not self._fitted:
@@ -254,20 +380,29 @@ class OrdinalGP:
     def state_dict(self) -> dict[str, Any]:
         """Everything needed to rebuild the fitted model (tensors and plain values only)."""
         self._require_fit()
-        return {"n_classes": self.n_classes, "sigma": self.sigma, "seed": self.seed,
+        return {"n_classes": self.n_classes, "sigma": self.sigma_fixed, "seed": self.seed,
                 "options": self._options(), "hyperparameters": self.hyperparameters,
                 "kind": self._kind, "span": self._pb.span.tolist(), "X": self._pb.X.clone(),
-                "y": self._pb.y.clone(), "Zu": self._Zu.clone(), "v1": self._v1.clone(),
-                "v2": self._v2.clone(), "lengthscale": self._ls.clone(),
-                "outputscale": self._os.clone(), "elbo": self.elbo}
+                "y": self._pb.y.clone(), "rater": self._pb.rater.clone(),
+                "rater_counts": dict(self._rater_counts), "Zu": self._Zu.clone(),
+                "v1": self._v1.clone(), "v2": self._v2.clone(), "elbo": self.elbo}
 
     @classmethod
     def from_state_dict(cls, state: dict[str, Any]) -> OrdinalGP:
         """The fitted model saved by :meth:`state_dict` (predictions are identical)."""
         gp = cls(state["n_classes"], state["sigma"], state["seed"], **state["options"])
-        gp.fixed = dict(state["hyperparameters"])
-        pb = gp._problem(state["X"].numpy(), state["y"].numpy(),
-                         state["hyperparameters"]["mean"], np.asarray(state["span"]))
-        gp._set_state(pb, state["kind"], state["v1"], state["v2"], state["Zu"],
-                      state["lengthscale"], state["outputscale"])
+        hp = state["hyperparameters"]
+        gp.fixed = dict(hp)
+        d = state["X"].shape[1]
+        v = check_hyperparameters(hp, d, gp.n_classes)
+        names = list(v["raters"])
+        spec = HyperSpec(d, gp.n_classes, len(names), v["sigma"], False, False)
+        pb = gp._problem(state["X"].numpy(), state["y"].numpy(), state["rater"].numpy(),
+                         v["mean"], spec, np.asarray(state["span"]))
+        h = fixed_hyper(v["lengthscale"], v["outputscale"], v["sigma"], v["thresholds"],
+                        np.array([v["raters"][r][0] for r in names]),
+                        np.array([v["raters"][r][1] for r in names]))
+        gp._rater_names, gp._rater_counts = names, dict(state["rater_counts"])
+        gp._set_state(pb, state["kind"], h, state["v1"], state["v2"], state["Zu"])
         return gp
+

@@ -1,121 +1,199 @@
-"""Flat parameter vector of the reward model's fit, its bounds, and the hyperparameter priors.
+"""The reward model's hyperparameters: what is learnt, its flat vector, bounds and priors.
 
-Layout: ``[variational block, Z_u (M d)?, log l (d)?, log s?]``;
-the inducing inputs only when learned, the hyperparameters only when free.
+Every value below follows from the tier scale (tiers ``0..C-1``, bin edges at the mid-values, a
+tier one unit wide) or from the input span, never from a task:
+
+- probit noise ``sigma``: log-normal, median a quarter of a tier (Sec. IV's 0.25), log-sd 1;
+  bounded to ``[0.02, 3]`` tiers;
+- kernel output scale ``s`` (variance of ``f`` around the middle tier): log-normal with median
+  ``((C - 1) / 2)^2`` (one prior sd reaches the end tiers), log-sd 1; its runaway is bounded by
+  construction: ``sqrt(s) <= C - 1``, a prior sd of the whole tier range (what lets ``f`` grow
+  past the end tiers without limit, DESIGN.md, is capped there);
+- lengthscales: log-normal, median a quarter of each input's span, log-sd 1.5 (a weak pull away
+  from the collapse that 20 labels cannot rule out); bounded to ``[0.01, 10]`` spans;
+- inner bin edges (``C >= 4``): the outer two are pinned at ``0.5`` and ``C - 1.5`` (they fix the
+  scale, Chu and Ghahramani 2005); the ``C - 2`` inner gaps are ``(C - 2) softmax([0, eta])``,
+  ordered by construction, ``eta ~ N(0, 0.5^2)`` (gaps within a factor 1.6 of equal at one sd);
+- raters (hierarchical): rater ``r``'s edges shift by ``delta_r`` tiers and its noise is
+  ``sigma exp(e_r)``; ``delta_r ~ N(0, 0.5^2)``, ``e_r ~ N(0, 0.5^2)`` shrink each rater to the
+  population. The offsets are centred (they sum to zero over the modelled raters): the
+  population is the average rater, and a common shift of ``f`` and every edge, which no label
+  can see, is removed by construction.
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 import torch
 from torch import Tensor
 
-# Bounds of the hyperparameters, relative to each input dimension's span and to the output
-# scale's prior median s0.
+F64 = torch.float64
+
 LS_BOUNDS = (1e-2, 10.0)  # times the span
-OS_BOUNDS = (1e-2, 25.0)  # times s0
-LS_PRIOR = (0.25, 1.5)  # log-normal: median 1/4 of the span, sd 1.5 in log space
-OS_PRIOR_SD = 0.5  # log-normal around s0 (benchmarks/fit.py: a wider prior overshoots more)
+LS_PRIOR = (0.25, 1.5)  # median (times the span), log-sd
+SIGMA_BOUNDS = (0.02, 3.0)  # tiers
+SIGMA_PRIOR = (0.25, 1.0)  # median (tiers), log-sd
+OS_PRIOR_SD = 1.0  # log-sd of s around ((C - 1) / 2)^2
+OS_MIN = 1e-3  # lower bound of s, times its median
+EDGE_PRIOR_SD = 0.5
+RATER_OFFSET_SD = 0.5  # tiers
+RATER_LOG_SIGMA_SD = 0.5
+PAPER_SIGMA = 0.25  # Sec. IV
+PAPER_OS_BOUNDS = (1e-4, 1e4)  # paper-faithful fit: no prior, only a numerical box on s
 
 
-def hyper_bounds(span: np.ndarray, s0: float) -> list[tuple[float, float]]:
-    """Box bounds on ``(log l_1..log l_d, log s)``."""
-    b = [(math.log(LS_BOUNDS[0] * w), math.log(LS_BOUNDS[1] * w)) for w in span]
-    return b + [(math.log(OS_BOUNDS[0] * s0), math.log(OS_BOUNDS[1] * s0))]
+def os_median(n_classes: int) -> float:
+    """Median of the output scale's prior: ``((C - 1) / 2)^2``."""
+    return ((n_classes - 1) / 2.0) ** 2
 
 
-def hyper_log_prior(log_ls: Tensor, log_os: Tensor, span: np.ndarray, s0: float) -> Tensor:
-    """Log-normal priors (up to constants): they keep the output scale from growing to make room
-    for the overshoot beyond the end tiers, and the lengthscales from collapsing in small data."""
-    centre = torch.as_tensor(np.log(LS_PRIOR[0] * span), dtype=log_ls.dtype)
-    lp = -0.5 * ((log_ls - centre) / LS_PRIOR[1]).pow(2).sum()
-    return lp - 0.5 * ((log_os - math.log(s0)) / OS_PRIOR_SD) ** 2
+def os_max(n_classes: int) -> float:
+    """The output scale's bound by construction: a prior sd of the whole tier range."""
+    return float(n_classes - 1) ** 2
 
 
-class Packing:
-    """Packs and unpacks the flat vector of one fit.
+def equal_edges(n_classes: int) -> np.ndarray:
+    """Bin edges at the tier mid-values ``0.5, 1.5, ..., C - 1.5`` (Sec. IV), ``(C - 1,)``."""
+    return np.arange(n_classes - 1, dtype=np.float64) + 0.5
 
-    ``kind="oa"``: the full VGP in Opper and Archambeau's form, block ``[a (M), lam (M)]``;
-    ``kind="whitened"``: ``[m (M), S off-diagonal (M(M-1)/2), log diag S (M)]``.
+
+@dataclass
+class Hyper:
+    """One value of every hyperparameter, as tensors (graph kept when built from a vector).
+
+    ``ls (d,)``, ``s ()``, ``sigma ()`` (population), ``edges (C - 1,)`` (population),
+    ``offset (R,)`` and ``rsigma (R,)`` of the ``R`` modelled raters.
     """
 
-    def __init__(self, M: int, d: int, learn_hyper: bool, learn_inducing: bool,
-                 kind: str = "whitened") -> None:
-        if kind not in ("oa", "whitened"):
-            raise ValueError(f"unknown parametrisation {kind!r}")
-        self.M, self.d, self.kind = M, d, kind
-        self.learn_hyper, self.learn_inducing = learn_hyper, learn_inducing
-        self.rows, self.cols = np.tril_indices(M, -1)
-        self._rows_t, self._cols_t = torch.as_tensor(self.rows), torch.as_tensor(self.cols)
-        self.n_var = 2 * M if kind == "oa" else M + len(self.rows) + M
+    ls: Tensor
+    s: Tensor
+    sigma: Tensor
+    edges: Tensor
+    offset: Tensor
+    rsigma: Tensor
 
-    def _has_hyper(self, fixed: bool) -> bool:
-        return self.learn_hyper and not fixed
+    def per_point(self, rater: Tensor) -> tuple[Tensor, Tensor]:
+        """``(edges (n, C - 1), sigma (n,))`` of each label; ``rater`` ``(n,)`` indexes the
+        modelled raters, ``-1`` the population."""
+        off = torch.cat([self.offset, torch.zeros(1, dtype=F64)])[rater]
+        sig = torch.cat([self.rsigma, self.sigma.reshape(1)])[rater]
+        return self.edges.unsqueeze(0) + off.unsqueeze(-1), sig
 
-    def pack(self, v1: np.ndarray, v2: np.ndarray, Zu: np.ndarray, log_ls: np.ndarray,
-             log_os: float, fixed: bool = False) -> np.ndarray:
-        """``v1, v2`` are ``(a, lam)`` or ``(m, S)``."""
-        if self.kind == "oa":
-            parts = [np.asarray(v1), np.asarray(v2)]
+    def detached(self) -> Hyper:
+        return Hyper(*(t.detach() for t in (self.ls, self.s, self.sigma, self.edges,
+                                            self.offset, self.rsigma)))
+
+
+@dataclass(frozen=True)
+class HyperSpec:
+    """Which hyperparameters are learnt, and the layout of their flat vector:
+    ``[log l (d), log s, log sigma?, eta (C - 3)?, delta (R)?, e (R)?]``.
+
+    Args:
+        d: input dimension; n_classes: ``C``; n_raters: modelled raters ``R`` (0 or >= 2).
+        sigma: the fixed probit noise, or None to learn it.
+        learn_edges: learn the inner bin edges (only when ``C >= 4``).
+        priors: add the log priors above (False: the paper-faithful fit, a wide box only).
+    """
+
+    d: int
+    n_classes: int
+    n_raters: int = 0
+    sigma: float | None = None
+    learn_edges: bool = True
+    priors: bool = True
+
+    @property
+    def n_eta(self) -> int:
+        return self.n_classes - 3 if (self.learn_edges and self.n_classes >= 4) else 0
+
+    @property
+    def rater_sigmas(self) -> bool:
+        return self.sigma is None and self.n_raters > 0
+
+    @property
+    def size(self) -> int:
+        return (self.d + 1 + (self.sigma is None) + self.n_eta + self.n_raters
+                + self.n_raters * self.rater_sigmas)
+
+    def edges(self, eta: Tensor) -> Tensor:
+        """Outer edges pinned at ``0.5`` and ``C - 1.5``; inner gaps ``(C - 2) softmax``."""
+        C = self.n_classes
+        if C < 4 or eta.numel() == 0:
+            return torch.as_tensor(equal_edges(C), dtype=F64)
+        gaps = (C - 2) * torch.softmax(torch.cat([torch.zeros(1, dtype=F64), eta]), 0)
+        return torch.cat([torch.full((1,), 0.5, dtype=F64), 0.5 + torch.cumsum(gaps, 0)])
+
+    def unpack(self, theta: Tensor) -> Hyper:
+        d, i = self.d, self.d + 1
+        ls, s = torch.exp(theta[:d]), torch.exp(theta[d])
+        if self.sigma is None:
+            sigma = torch.exp(theta[i])
+            i += 1
         else:
-            parts = [np.asarray(v1), np.asarray(v2)[self.rows, self.cols], np.log(np.diagonal(v2))]
-        if self.learn_inducing:
-            parts.append(np.asarray(Zu).reshape(-1))
-        if self._has_hyper(fixed):
-            parts += [np.asarray(log_ls).reshape(-1), np.array([log_os])]
+            sigma = torch.tensor(self.sigma, dtype=F64)
+        eta = theta[i:i + self.n_eta]
+        i += self.n_eta
+        R = self.n_raters
+        delta = theta[i:i + R]
+        offset = delta - delta.mean() if R else delta  # centred: the population is the mean
+        i += R
+        if self.rater_sigmas:
+            rsigma = sigma * torch.exp(theta[i:i + R])
+        else:
+            rsigma = sigma * torch.ones(R, dtype=F64)
+        return Hyper(ls, s, sigma, self.edges(eta), offset, rsigma)
+
+    def initial(self, log_ls: np.ndarray, log_s: float) -> np.ndarray:
+        parts = [np.asarray(log_ls, dtype=np.float64), [log_s]]
+        if self.sigma is None:
+            parts.append([math.log(SIGMA_PRIOR[0])])
+        parts += [np.zeros(self.n_eta), np.zeros(self.n_raters),
+                  np.zeros(self.n_raters * self.rater_sigmas)]
         return np.concatenate(parts).astype(np.float64)
 
-    def unpack(self, x: Tensor, Zu: np.ndarray, log_ls: np.ndarray, log_os: float,
-               fixed: bool = False) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor]:
-        """``(v1, v2, Z_u (M, d), log l (d,), log s ())`` as tensors (graph kept)."""
-        M, d = self.M, self.d
-        if self.kind == "oa":
-            v1, v2 = x[:M], x[M:2 * M]
+    def bounds(self, span: np.ndarray) -> list[tuple[float | None, float | None]]:
+        b: list[tuple[float | None, float | None]] = [
+            (math.log(LS_BOUNDS[0] * w), math.log(LS_BOUNDS[1] * w)) for w in span]
+        if self.priors:
+            b.append((math.log(OS_MIN * os_median(self.n_classes)),
+                      math.log(os_max(self.n_classes))))
         else:
-            v1 = x[:M]
-            off = x[M:M + len(self.rows)]
-            v2 = torch.diag(torch.exp(x[M + len(self.rows):self.n_var]))
-            v2 = v2.index_put((self._rows_t, self._cols_t), off)
-        i = self.n_var
-        if self.learn_inducing:
-            Zu_t = x[i:i + M * d].reshape(M, d)
-            i += M * d
-        else:
-            Zu_t = torch.as_tensor(Zu, dtype=torch.float64)
-        if self._has_hyper(fixed):
-            log_ls_t, log_os_t = x[i:i + d], x[i + d]
-        else:
-            log_ls_t = torch.as_tensor(log_ls, dtype=torch.float64)
-            log_os_t = torch.tensor(log_os, dtype=torch.float64)
-        return v1, v2, Zu_t, log_ls_t, log_os_t
-
-    def unpack_np(self, x: np.ndarray, Zu: np.ndarray, log_ls: np.ndarray, log_os: float,
-                  fixed: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
-                                                float]:
-        with torch.no_grad():
-            v1, v2, Zu_t, ls, os_ = self.unpack(torch.as_tensor(x), Zu, log_ls, log_os, fixed)
-        return v1.numpy(), v2.numpy(), Zu_t.numpy(), ls.numpy(), float(os_)
-
-    def initial(self) -> tuple[np.ndarray, np.ndarray]:
-        """The prior as a starting point (``lam`` small but non-zero so that it has a gradient)."""
-        if self.kind == "oa":
-            return np.zeros(self.M), np.full(self.M, 0.1)
-        return np.zeros(self.M), np.eye(self.M)
-
-    def bounds(self, hyper: list[tuple[float, float]] | None,
-               fixed: bool = False) -> list[tuple[float | None, float | None]]:
-        b: list[tuple[float | None, float | None]]
-        if self.kind == "oa":
-            b = [(None, None)] * (2 * self.M)
-        else:
-            b = [(None, None)] * (self.M + len(self.rows))
-            b += [(-25.0, 5.0)] * self.M  # log diagonal of S
-        if self.learn_inducing:
-            b += [(None, None)] * (self.M * self.d)
-        if self._has_hyper(fixed):
-            if hyper is None:
-                raise ValueError("bounds of the hyperparameters are needed")
-            b += hyper
+            b.append(tuple(map(math.log, PAPER_OS_BOUNDS)))
+        if self.sigma is None:
+            b.append(tuple(map(math.log, SIGMA_BOUNDS)))
+        b += [(-3.0, 3.0)] * self.n_eta + [(-3.0, 3.0)] * self.n_raters
+        b += [(-2.0, 2.0)] * (self.n_raters * self.rater_sigmas)
         return b
+
+    def log_prior(self, theta: Tensor, span: np.ndarray) -> Tensor:
+        """Sum of the log priors (up to constants); zero for the paper-faithful fit."""
+        if not self.priors:
+            return theta.sum() * 0.0
+        d, i = self.d, self.d + 1
+        centre = torch.as_tensor(np.log(LS_PRIOR[0] * span), dtype=F64)
+        lp = -0.5 * ((theta[:d] - centre) / LS_PRIOR[1]).pow(2).sum()
+        lp = lp - 0.5 * ((theta[d] - math.log(os_median(self.n_classes))) / OS_PRIOR_SD) ** 2
+        if self.sigma is None:
+            lp = lp - 0.5 * ((theta[i] - math.log(SIGMA_PRIOR[0])) / SIGMA_PRIOR[1]) ** 2
+            i += 1
+        lp = lp - 0.5 * (theta[i:i + self.n_eta] / EDGE_PRIOR_SD).pow(2).sum()
+        i += self.n_eta
+        R = self.n_raters
+        if R:
+            delta = theta[i:i + R]
+            lp = lp - 0.5 * ((delta - delta.mean()) / RATER_OFFSET_SD).pow(2).sum()
+            i += R
+            if self.rater_sigmas:
+                lp = lp - 0.5 * (theta[i:i + R] / RATER_LOG_SIGMA_SD).pow(2).sum()
+        return lp
+
+
+def fixed_hyper(ls: np.ndarray, s: float, sigma: float, edges: np.ndarray,
+                offset: np.ndarray, rsigma: np.ndarray) -> Hyper:
+    """A :class:`Hyper` of given values (held fixed: conditioning, k folds, a loaded model)."""
+    t = lambda a: torch.as_tensor(np.asarray(a, dtype=np.float64), dtype=F64)  # noqa: E731
+    return Hyper(t(ls), t(s), t(sigma), t(edges), t(offset), t(rsigma))

@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import hashlib
+import json
 import time
 from dataclasses import asdict, dataclass, field
 from datetime import UTC, datetime
@@ -14,12 +15,13 @@ import numpy as np
 import torch
 
 from ordirl_batch.campaign import Campaign, package_versions, tier_index
-from ordirl_batch.constants import DEFAULT_LATENT_DIM, DEFAULT_SIGMA
 from ordirl_batch.errors import InputDataError, ModelError
 from ordirl_batch.model import checkpoint
-from ordirl_batch.model.evaluation import kfold_scores
+from ordirl_batch.model.evaluation import episode_diagnostics, kfold_scores
 from ordirl_batch.model.gplvm import GPLVM, pca_reconstruction_rmse
+from ordirl_batch.model.kernel import DEFAULT_KERNEL, get_kernel
 from ordirl_batch.model.latent import latent_space
+from ordirl_batch.model.latent_dim import choose_latent_dim
 from ordirl_batch.model.ordinal_gp import OrdinalGP
 
 _MODEL_PACKAGES = ("torch", "gpytorch", "scipy", "numpy")
@@ -29,25 +31,34 @@ _MODEL_PACKAGES = ("torch", "gpytorch", "scipy", "numpy")
 class FitConfig:
     """Options of ``ordirl fit``; checks itself.
 
-    ``latent_dim = 0`` models the reward on the weights directly (no GPLVM).
+    ``latent_dim = 0`` models the reward on the weights directly (no GPLVM); ``None`` (auto)
+    chooses it at a campaign's first fit (``model/latent_dim.py``) and keeps it afterwards.
+    ``sigma = None`` learns the probit noise; ``paper_faithful`` fits the paper's reward model
+    (sigma 0.25, fixed edges, no priors) instead of ours.
     """
 
-    latent_dim: int = DEFAULT_LATENT_DIM
+    latent_dim: int | None = None
     seed: int = 0
-    sigma: float = DEFAULT_SIGMA
+    sigma: float | None = None
     n_restarts: int = 2
     max_iter: int = 200
     gplvm_max_iter: int = 300
     k_folds: int = 5
     min_labels: int = 4
     refit_latent: bool = False  # model/latent.py: the latent space is kept once fitted
+    kernel: str = DEFAULT_KERNEL
+    min_rater_labels: int = 5
+    paper_faithful: bool = False
 
     def __post_init__(self) -> None:
-        checks = {"latent_dim": self.latent_dim >= 0, "n_restarts": self.n_restarts >= 1,
+        checks = {"latent_dim": self.latent_dim is None or self.latent_dim >= 0,
+                  "n_restarts": self.n_restarts >= 1,
                   "max_iter": self.max_iter >= 0, "gplvm_max_iter": self.gplvm_max_iter >= 0,
                   "k_folds": self.k_folds == 0 or self.k_folds >= 2,
-                  "min_labels": self.min_labels >= 2, "sigma": self.sigma > 0,
-                  "seed": self.seed >= 0}
+                  "min_labels": self.min_labels >= 2,
+                  "sigma": self.sigma is None or self.sigma > 0,
+                  "seed": self.seed >= 0, "min_rater_labels": self.min_rater_labels >= 1}
+        get_kernel(self.kernel)  # one line naming the kernels when unknown
         for name, ok in checks.items():
             if not ok:
                 raise InputDataError(f"fit option {name} = {getattr(self, name)!r} is out of range")
@@ -70,6 +81,14 @@ class FitReport:
     reconstruction: dict[str, float] | None
     timings: dict[str, float] = field(default_factory=dict)
     latent: dict[str, Any] | None = None  # model/latent.py: fitted now or kept (fixed)
+    raters: dict[str, dict[str, Any]] = field(default_factory=dict)
+    diagnostics: list[dict[str, Any]] = field(default_factory=list)
+    latent_dim_choice: dict[str, Any] | None = None
+
+    @property
+    def mislabels(self) -> list[dict[str, Any]]:
+        """The diagnostics of the episodes flagged as likely mislabels."""
+        return [d for d in self.diagnostics if d["mislabel"]]
 
 
 @dataclass
@@ -144,13 +163,17 @@ def fit_campaign(campaign_dir: str | Path, config: FitConfig) -> FitReport:
     if len(present) < 2:
         raise ModelError(f"field tier: every label is {present[0]!r}; an ordinal reward needs "
                          f"at least two different tiers", source)
-    q = config.latent_dim
+    timings: dict[str, float] = {}
+    raters = _raters(df)
+    reward_options = _reward_options(config, len(tiers))
+    t0 = time.perf_counter()
+    q, choice = _latent_dim(campaign, config, W, y_all, raters, reward_options)
+    timings["latent_dim_s"] = time.perf_counter() - t0
     if q >= df.height or q > W.shape[1]:
         raise ModelError(f"latent dimension {q} needs more than {q} episodes and at least {q} "
                          f"weights; the dataset has {df.height} episodes of {W.shape[1]} weights",
                          source)
 
-    timings: dict[str, float] = {}
     t0 = time.perf_counter()
     gplvm, recon, latent_info = None, None, None
     if q > 0:
@@ -163,13 +186,17 @@ def fit_campaign(campaign_dir: str | Path, config: FitConfig) -> FitReport:
     timings["gplvm_s"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
-    reward = OrdinalGP(len(tiers), config.sigma, config.seed, n_restarts=config.n_restarts,
-                       max_iter=config.max_iter).fit(Z[labelled], y_all[labelled])
+    lab_raters = [r for r, keep in zip(raters, labelled, strict=True) if keep]
+    reward = OrdinalGP(seed=config.seed, **reward_options).fit(Z[labelled], y_all[labelled],
+                                                               raters=lab_raters)
     timings["reward_s"] = time.perf_counter() - t0
     train_acc = float(np.mean(reward.predict_proba(Z[labelled]).argmax(1) == y_all[labelled]))
+    diagnostics = episode_diagnostics(reward, [i for i, keep in zip(ids, labelled, strict=True)
+                                               if keep], tiers, lab_raters)
 
     t0 = time.perf_counter()
-    kfold = kfold_scores(reward, Z[labelled], y_all[labelled], config.k_folds, config.seed)
+    kfold = kfold_scores(reward, Z[labelled], y_all[labelled], config.k_folds, config.seed,
+                         lab_raters)
     timings["kfold_s"] = time.perf_counter() - t0
 
     latent = {"episode_ids": ids, "Z": torch.as_tensor(Z), "y": torch.as_tensor(y_all)}
@@ -189,12 +216,52 @@ def fit_campaign(campaign_dir: str | Path, config: FitConfig) -> FitReport:
         "gplvm_log_joint": None if gplvm is None else gplvm.log_joint,
         "sparse": reward.sparse, "train_accuracy": train_acc, "kfold": kfold,
         "reconstruction": recon, "latent": latent_info, "timings": timings,
+        "raters": reward.rater_effects, "diagnostics": diagnostics,
+        "latent_dim_choice": choice,
         "files": {"reward": checkpoint.REWARD_FILE, "latent": checkpoint.LATENT_FILE,
                   **({"gplvm": checkpoint.GPLVM_FILE} if gplvm is not None else {})},
     }
     checkpoint.save(campaign.model_dir, reward_state, gplvm_state, latent, metadata)
     return FitReport(campaign.model_dir, model_hash, df.height, int(labelled.sum()), counts, q,
-                     train_acc, kfold, hyper, float(reward.elbo), recon, timings, latent_info)
+                     train_acc, kfold, hyper, float(reward.elbo), recon, timings, latent_info,
+                     reward.rater_effects, diagnostics, choice)
+
+
+def _raters(df: Any) -> list[str | None]:
+    """The dataset's ``rater`` column (None where empty or absent)."""
+    if "rater" not in df.columns:
+        return [None] * df.height
+    return [r if r else None for r in df["rater"].to_list()]
+
+
+def _reward_options(config: FitConfig, n_classes: int) -> dict[str, Any]:
+    """``OrdinalGP``'s keyword arguments for ``config`` (without the seed)."""
+    common = dict(n_classes=n_classes, kernel=config.kernel, n_restarts=config.n_restarts,
+                  max_iter=config.max_iter)
+    if config.paper_faithful:
+        return {**common, "sigma": 0.25, "learn_thresholds": False, "priors": False}
+    return {**common, "sigma": config.sigma, "min_rater_labels": config.min_rater_labels}
+
+
+def _latent_dim(campaign: Campaign, config: FitConfig, W: np.ndarray, y: np.ndarray,
+                raters: list[str | None], reward_options: dict[str, Any]
+                ) -> tuple[int, dict[str, Any] | None]:
+    """``(q, how it was chosen)``: as configured; for auto, the saved model's ``q`` (the latent
+    space stays fixed within a campaign) or, at the first fit (or with ``refit_latent``),
+    :func:`choose_latent_dim`."""
+    if config.latent_dim is not None:
+        return config.latent_dim, None
+    meta = campaign.model_dir / checkpoint.METADATA_FILE
+    if meta.is_file() and not config.refit_latent:
+        try:
+            q = int(json.loads(meta.read_text())["latent_dim"])
+            return q, {"mode": "kept from the campaign's first fit", "q": q}
+        except (ValueError, KeyError, TypeError):
+            pass  # an unreadable model is refitted from scratch below
+    q, scores = choose_latent_dim(W, y, raters, reward_options, config.seed,
+                                  config.gplvm_max_iter)
+    return q, {"mode": "chosen", "q": q, "criterion": "mean leave-one-out log p(tier)",
+               "scores": {str(k): v for k, v in scores.items()}}
 
 
 def load_model(campaign_dir: str | Path, model_dir: str | Path | None = None) -> FittedModel:

@@ -11,15 +11,16 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
-from ordirl_batch.model.kernel import matern32
+from ordirl_batch.model.kernel import Kernel, matern32
 
 JITTER = 1e-6  # relative to the output scale
 MIN_VAR = 1e-12
 
 
-def chol_kuu(Zu: Tensor, lengthscale: Tensor, outputscale: Tensor) -> Tensor:
+def chol_kuu(Zu: Tensor, lengthscale: Tensor, outputscale: Tensor,
+             kernel: Kernel = matern32) -> Tensor:
     """Cholesky factor ``L`` of ``K(Z_u, Z_u) + jitter I``, shape ``(M, M)``."""
-    K = matern32(Zu, Zu, lengthscale, outputscale)
+    K = kernel(Zu, Zu, lengthscale, outputscale)
     eye = torch.eye(Zu.shape[0], dtype=Zu.dtype)
     return torch.linalg.cholesky(K + JITTER * outputscale * eye)
 
@@ -46,12 +47,13 @@ def marginals(
     q_sqrt: Tensor,
     lengthscale: Tensor,
     outputscale: Tensor,
+    kernel: Kernel = matern32,
 ) -> tuple[Tensor, Tensor]:
     """Mean and variance of ``q(f(X))`` (zero prior mean), each ``(m,)``, ``X`` of shape ``(m, d)``.
 
     ``A = L^{-1} K(Z_u, X)``; mean ``A^T m``; variance ``k(x, x) - |A|^2 + |S^T A|^2``.
     """
-    Kux = matern32(Zu, X, lengthscale, outputscale)
+    Kux = kernel(Zu, X, lengthscale, outputscale)
     A = torch.linalg.solve_triangular(L, Kux, upper=False)
     mean = A.transpose(-1, -2) @ q_mu
     var = outputscale - A.pow(2).sum(0) + (q_sqrt.transpose(-1, -2) @ A).pow(2).sum(0)

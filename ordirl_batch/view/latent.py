@@ -10,6 +10,8 @@ Entities:
     ``/latent`` (static): the tier ``AnnotationContext``.
     ``/latent/episodes``: ``Points3D`` (``q >= 3``: the three drawn dimensions) or ``Points2D``
     (``q = 2``; ``q = 1`` is drawn against the predicted reward mean) on ``iteration``.
+    ``/latent/mislabels``: a larger red point under each episode the saved model flags as a likely
+    mislabel (``ordirl fit``'s diagnostics), labelled ``mislabel? <id>``.
 """
 
 from __future__ import annotations
@@ -22,6 +24,8 @@ import rerun as rr
 from ordirl_batch.view import style
 
 ROOT = "latent"
+MISLABEL_COLOR = np.array([230, 30, 30, 255], dtype=np.uint8)
+MISLABEL_RADIUS = rr.components.Radius.ui_points(12.0)
 
 
 def plot_coordinates(Z: np.ndarray, dims: Sequence[int], mean: np.ndarray | None) -> np.ndarray:
@@ -36,7 +40,8 @@ def plot_coordinates(Z: np.ndarray, dims: Sequence[int], mean: np.ndarray | None
 
 def log_latent(rec: rr.RecordingStream, Z: np.ndarray, ids: Sequence[str], tier: np.ndarray,
                iteration: np.ndarray, tiers: Sequence[str], dims: Sequence[int], *,
-               mean: np.ndarray | None = None, last_iteration: int | None = None) -> None:
+               mean: np.ndarray | None = None, last_iteration: int | None = None,
+               mislabels: Sequence[str] = ()) -> None:
     """Log the ``/latent`` subtree.
 
     Args:
@@ -45,6 +50,7 @@ def log_latent(rec: rr.RecordingStream, Z: np.ndarray, ids: Sequence[str], tier:
         tiers: tier names, worst to best; dims: the latent dimensions drawn (1 to 3).
         mean: predicted reward mean ``(N,)`` (the y axis when ``q = 1``).
         last_iteration: last step of the timeline (default: the largest ``iteration``).
+        mislabels: ids of the episodes flagged as likely mislabels.
     """
     n_tiers = len(tiers)
     rec.log(ROOT, style.tier_annotation(tiers), static=True)
@@ -57,6 +63,7 @@ def log_latent(rec: rr.RecordingStream, Z: np.ndarray, ids: Sequence[str], tier:
     radii = np.where(proposal, style.PROPOSAL_RADIUS, style.DEMO_RADIUS).astype(np.float32)
     last = int(iteration.max()) if last_iteration is None else int(last_iteration)
     archetype = rr.Points3D if P.shape[1] == 3 else rr.Points2D
+    flagged = np.isin(labels, list(mislabels))
     for k in range(last + 1):
         rec.set_time("iteration", sequence=k)
         rec.set_time("phase", sequence=0)
@@ -64,4 +71,9 @@ def log_latent(rec: rr.RecordingStream, Z: np.ndarray, ids: Sequence[str], tier:
         rec.log(f"{ROOT}/episodes", archetype(P[m], colors=colors[m], class_ids=classes[m],
                                               labels=list(labels[m]), radii=radii[m],
                                               show_labels=False))
+        f = m & flagged
+        if flagged.any():
+            rec.log(f"{ROOT}/mislabels", archetype(
+                P[f], colors=np.tile(MISLABEL_COLOR, (int(f.sum()), 1)),
+                labels=[f"mislabel? {e}" for e in labels[f]], radii=MISLABEL_RADIUS))
     rec.reset_time()

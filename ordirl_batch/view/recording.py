@@ -306,7 +306,10 @@ def build_recording(campaign_dir: str | Path, out_path: str | Path | None = None
                                           near_limit=near or None)
             if model is not None:
                 latent.log_latent(rec, model.Z, m_ids, m_tier, m_it, tiers, dims,
-                                  mean=mean_at_Z, last_iteration=data.last_iteration)
+                                  mean=mean_at_Z, last_iteration=data.last_iteration,
+                                  mislabels=[d["episode_id"] for d in
+                                             model.metadata.get("diagnostics", [])
+                                             if d["mislabel"]])
                 reward.log_reward(rec, values, model.Z, m_ids, m_tier, tiers, m_ids[anchor],
                                   iteration=m_it)
                 last = data.batches[-1] if data.batches else None
