@@ -154,7 +154,7 @@ def test_low_urdf_velocity_limit_slows_the_proposal_and_keeps_its_path(
         assert ra.time_scale == 1.0 and rb.time_scale > 2.0
         assert b.preflight.time_scale == rb.time_scale
         # slowed: the peak velocity is at most the limit, the duration stretched by the factor
-        assert np.abs(tb.velocities).max() <= slow_v
+        assert np.abs(tb.velocities).max() <= slow_v * (1 + 1e-6)  # float32 on the wire
         assert np.abs(tb.velocities).max() > 0.9 * slow_v  # and not slowed far more than needed
         Da, Db = ta.time_from_start_ns[-1], tb.time_from_start_ns[-1]
         assert Db / Da == pytest.approx(rb.time_scale, rel=1e-9)

@@ -70,7 +70,7 @@ def test_objective_is_the_gaussian_log_marginal(fitted):
     Y = g.state_dict()["Y"]
     Z = torch.as_tensor(g.Z)
     ls, s, noise = g._ls, g._s, g._noise
-    ours = float(GPLVM._log_marginal(Z, Y, ls, s, noise))
+    ours = float(g._log_marginal(Z, Y, ls, s, noise))
     K = (matern32(Z, Z, ls, s) + noise * torch.eye(len(Z), dtype=torch.float64)).numpy()
     ref = sum(multivariate_normal(np.zeros(len(Z)), K).logpdf(Y[:, j].numpy())
               for j in range(Y.shape[1]))
@@ -96,3 +96,13 @@ def test_bad_input_is_rejected():
         GPLVM(0)
     with pytest.raises(ModelError):
         GPLVM(2).decode(np.zeros((1, 2)))
+
+
+def test_the_kernel_is_one_argument_and_is_saved():
+    W = np.random.default_rng(3).normal(size=(12, 5))
+    g = GPLVM(2, max_iter=20, kernel="matern52").fit(W)
+    again = GPLVM.from_state_dict(g.state_dict())
+    assert again.kernel_name == "matern52"
+    Zs = np.random.default_rng(1).normal(size=(4, 2))
+    np.testing.assert_array_equal(again.decode(Zs)[0], g.decode(Zs)[0])
+    assert not np.allclose(GPLVM(2, max_iter=20).fit(W).decode(Zs)[0], g.decode(Zs)[0])

@@ -140,3 +140,24 @@ def test_bad_construction_is_a_project_error():
         OrdinalLikelihood(1)
     with pytest.raises(InputDataError):
         OrdinalLikelihood(3, sigma=0.0)
+
+
+def test_closed_form_derivatives_equal_autograd_far_into_the_tails():
+    """``expected_log_prob_and_grads`` (no autograd, Stein's lemma for dE/dv) against autograd
+    of the quadrature of the log-density, per-label edges and noise included."""
+    from ordirl_batch.model.likelihood import Gauss
+
+    lik = OrdinalLikelihood(4, 0.25)
+    y = torch.tensor([0, 1, 2, 3, 1, 0, 3, 2])
+    m = torch.tensor([-9.0, 0.3, 1.7, 2.5, 14.0, 3.0, -6.0, 1.9], dtype=torch.float64)
+    v = torch.tensor([0.1, 0.5, 0.02, 1.0, 0.3, 2.0, 0.4, 1e-4], dtype=torch.float64)
+    edges = lik.edges + torch.linspace(-0.3, 0.3, 8, dtype=torch.float64).unsqueeze(-1)
+    sigma = torch.linspace(0.1, 0.9, 8, dtype=torch.float64)
+    E, gm, gv = lik.expected_log_prob_and_grads(y, m, v, edges, sigma)
+    m_, v_ = m.clone().requires_grad_(True), v.clone().requires_grad_(True)
+    ref = lik.expected_log_prob(y, Gauss(m_, v_), edges=edges, sigma=sigma)
+    rm, rv = torch.autograd.grad(ref.sum(), (m_, v_))
+    np.testing.assert_allclose(E, ref.detach(), rtol=1e-10)
+    np.testing.assert_allclose(gm, rm, rtol=1e-7, atol=1e-9)
+    np.testing.assert_allclose(gv, rv, rtol=1e-6, atol=1e-8)
+    assert torch.isfinite(gm).all() and torch.isfinite(gv).all()

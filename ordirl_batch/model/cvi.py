@@ -65,14 +65,12 @@ def sparse_site_posterior(A: Tensor, kdiag: Tensor, g: Tensor, Lam: Tensor
     return mean, var, kl, m, S
 
 
-def _ell_and_grads(ell: Callable[[Tensor, Tensor], Tensor], m: Tensor,
-                   v: Tensor) -> tuple[float, Tensor, Tensor]:
-    with torch.enable_grad():
-        m = m.detach().requires_grad_(True)
-        v = v.detach().requires_grad_(True)
-        value = ell(m, v).sum()
-        gm, gv = torch.autograd.grad(value, (m, v))
-    return float(value.detach()), gm, gv
+EllGrads = Callable[[Tensor, Tensor], tuple[Tensor, Tensor, Tensor]]
+
+
+def _ell_and_grads(ell: EllGrads, m: Tensor, v: Tensor) -> tuple[float, Tensor, Tensor]:
+    value, gm, gv = ell(m, v)
+    return float(value.sum()), gm, gv
 
 
 def full_posterior(K: Tensor) -> Callable[[Tensor, Tensor], tuple[Tensor, Tensor, Tensor]]:
@@ -96,16 +94,17 @@ def sparse_posterior(A: Tensor, kdiag: Tensor
     return post
 
 
-def solve_sites(ell: Callable[[Tensor, Tensor], Tensor],
+def solve_sites(ell: EllGrads,
                 post: Callable[[Tensor, Tensor], tuple[Tensor, Tensor, Tensor]], g: Tensor,
                 Lam: Tensor, max_iter: int = 200, tol: float = 1e-9
                 ) -> tuple[Tensor, Tensor, float]:
     """Natural-gradient steps from the sites ``(g, Lam)`` (each ``(n,)``) to the optimum.
 
-    ``ell(mu', v)``: the expected log-likelihood of each label under ``N(mu' + c, v)`` ``(n,)``
-    (the prior mean ``c`` and each label's edges and noise inside); ``post``: the posterior of
-    the sites (:func:`full_posterior` or :func:`sparse_posterior`). Returns the sites and the
-    ELBO there. All float64, no graph.
+    ``ell(mu', v)``: the expected log-likelihood of each label under ``N(mu' + c, v)`` and its
+    derivatives in ``mu'`` and ``v``, each ``(n,)`` (the prior mean ``c`` and each label's
+    edges and noise inside, ``OrdinalLikelihood.expected_log_prob_and_grads``); ``post``: the
+    posterior of the sites (:func:`full_posterior` or :func:`sparse_posterior`). Returns the
+    sites and the ELBO there. All float64, no graph.
     """
     with torch.no_grad():
         mu, v, kl = post(g, Lam)

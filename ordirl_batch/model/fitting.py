@@ -59,6 +59,13 @@ def ell_fn(pb: Problem, h: Hyper) -> Callable[[Tensor, Tensor], Tensor]:
                                                          edges=edges, sigma=sigma)
 
 
+def ell_grads_fn(pb: Problem, h: Hyper) -> CVI.EllGrads:
+    """``(mu', v) -> (E, dE/dmu', dE/dv)`` per label, without autograd (the CVI steps)."""
+    edges, sigma = h.per_point(pb.rater)
+    return lambda m, v: pb.likelihood.expected_log_prob_and_grads(pb.y, m + pb.mean, v,
+                                                                  edges, sigma)
+
+
 def kernel_with_jitter(pb: Problem, ls: Tensor, s: Tensor) -> Tensor:
     """``K(X, X) + jitter I`` (the same jitter as :func:`variational.chol_kuu`)."""
     return pb.kernel(pb.X, pb.X, ls, s) + V.JITTER * s * torch.eye(pb.X.shape[0], dtype=F64)
@@ -95,7 +102,8 @@ def solve_full(pb: Problem, h: Hyper, g0: Tensor | None = None, Lam0: Tensor | N
         K = kernel_with_jitter(pb, h.ls, h.s)
         g0 = torch.zeros(n, dtype=F64) if g0 is None else g0
         Lam0 = torch.zeros(n, dtype=F64) if Lam0 is None else Lam0
-        g, Lam, _ = CVI.solve_sites(ell_fn(pb, h), CVI.full_posterior(K), g0, Lam0, CVI_STEPS)
+        g, Lam, _ = CVI.solve_sites(ell_grads_fn(pb, h), CVI.full_posterior(K), g0, Lam0,
+                                    CVI_STEPS)
         alpha, lam = CVI.sites_to_oa(K, g, Lam)
     x0 = torch.cat([alpha, lam]).numpy()
     x, _ = lbfgsb(lambda x: -elbo_full(pb, h, x[:n], x[n:]), x0, None, max_iter)
@@ -139,7 +147,7 @@ def solve_sparse(pb: Problem, Zu: Tensor, h: Hyper, g0: Tensor | None = None,
         A, kdiag = _sparse_parts(pb, Zu, h)
         g0 = torch.zeros(n, dtype=F64) if g0 is None else g0
         Lam0 = torch.zeros(n, dtype=F64) if Lam0 is None else Lam0
-        g, Lam, _ = CVI.solve_sites(ell_fn(pb, h), CVI.sparse_posterior(A, kdiag), g0, Lam0,
+        g, Lam, _ = CVI.solve_sites(ell_grads_fn(pb, h), CVI.sparse_posterior(A, kdiag), g0, Lam0,
                                     steps, tol=1e-8)
         _, _, _, m, S = CVI.sparse_site_posterior(A, kdiag, g, Lam)
     return m, S, g, Lam
@@ -179,7 +187,7 @@ def fit_hyper(pb: Problem, starts: list[tuple[np.ndarray, float]], max_iter: int
                 else:
                     post = CVI.sparse_posterior(*_sparse_parts(pb, Zu, hd))
                 sites["g"], sites["Lam"], _ = CVI.solve_sites(
-                    ell_fn(pb, hd), post, sites["g"], sites["Lam"], PROFILE_STEPS, tol=1e-8)
+                    ell_grads_fn(pb, hd), post, sites["g"], sites["Lam"], PROFILE_STEPS, tol=1e-8)
                 if Zu is None:
                     alpha, lam = CVI.sites_to_oa(K, sites["g"], sites["Lam"])
                 else:

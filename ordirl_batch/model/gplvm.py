@@ -21,7 +21,7 @@ import torch
 from torch import Tensor
 
 from ordirl_batch.errors import InputDataError, ModelError
-from ordirl_batch.model.kernel import matern32
+from ordirl_batch.model.kernel import DEFAULT_KERNEL, get_kernel
 from ordirl_batch.model.optim import lbfgsb, single_thread
 
 F64 = torch.float64
@@ -56,18 +56,21 @@ def pca_reconstruction_rmse(W: np.ndarray, q: int) -> float:
 
 
 class GPLVM:
-    """MAP GPLVM with a Matern 3/2 ARD kernel.
+    """MAP GPLVM with an ARD kernel (Matern 3/2 by default).
 
     Args:
         latent_dim: ``q``, at least 1 and below the number of episodes.
         seed: unused by the optimisation (PCA start, deterministic) but kept for the record.
         max_iter: L-BFGS-B iterations.
+        kernel: a kernel of ``model/kernel.py`` (Matern 3/2 by default, Sec. IV).
     """
 
-    def __init__(self, latent_dim: int = 3, seed: int = 0, max_iter: int = 300) -> None:
+    def __init__(self, latent_dim: int = 3, seed: int = 0, max_iter: int = 300,
+                 kernel: str = DEFAULT_KERNEL) -> None:
         if int(latent_dim) != latent_dim or latent_dim < 1:
             raise InputDataError(f"GPLVM: latent_dim must be an integer >= 1, got {latent_dim!r}")
         self.latent_dim, self.seed, self.max_iter = int(latent_dim), int(seed), int(max_iter)
+        self.kernel_name, self._kernel = kernel, get_kernel(kernel)
         self._fitted = False
 
     # --- fit ----------
@@ -113,11 +116,11 @@ class GPLVM:
         rest = x[N * q:]
         return Z, torch.exp(rest[:q]), torch.exp(rest[q]), torch.exp(rest[q + 1])
 
-    @staticmethod
-    def _log_marginal(Z: Tensor, Y: Tensor, ls: Tensor, s: Tensor, noise: Tensor) -> Tensor:
+    def _log_marginal(self, Z: Tensor, Y: Tensor, ls: Tensor, s: Tensor,
+                      noise: Tensor) -> Tensor:
         """``sum_j log N(Y[:, j]; 0, K + s_n I)`` over the ``D`` columns."""
         N, D = Y.shape
-        Ky = matern32(Z, Z, ls, s) + noise * torch.eye(N, dtype=F64)
+        Ky = self._kernel(Z, Z, ls, s) + noise * torch.eye(N, dtype=F64)
         L = torch.linalg.cholesky(Ky)
         A = torch.linalg.solve_triangular(L, Y, upper=False)
         return (-D * torch.log(torch.diagonal(L)).sum() - 0.5 * A.pow(2).sum()
@@ -127,7 +130,7 @@ class GPLVM:
                    log_joint: float) -> None:
         self._Y, self._Z = Y.detach().clone(), Z.detach().clone()
         self._ls, self._s, self._noise = ls.detach(), s.detach(), noise.detach()
-        Ky = matern32(self._Z, self._Z, self._ls, self._s)
+        Ky = self._kernel(self._Z, self._Z, self._ls, self._s)
         Ky = Ky + self._noise * torch.eye(self._Z.shape[0], dtype=F64)
         self._L = torch.linalg.cholesky(Ky)
         self._alpha = torch.cholesky_solve(self._Y, self._L)  # (K + s_n I)^{-1} Y, (N, D)
@@ -151,7 +154,7 @@ class GPLVM:
     def decode_torch(self, Z: Tensor) -> tuple[Tensor, Tensor]:
         """GP posterior mean and variance of the weights at ``Z`` ``(m, q)``, original units,
         each ``(m, D)``; differentiable in ``Z``."""
-        Ks = matern32(Z, self._Z, self._ls, self._s)  # (m, N)
+        Ks = self._kernel(Z, self._Z, self._ls, self._s)  # (m, N)
         mean = Ks @ self._alpha
         v = torch.linalg.solve_triangular(self._L, Ks.transpose(-1, -2), upper=False)
         var = (self._s - v.pow(2).sum(0)).clamp_min(0.0)  # latent function variance, (m,)
@@ -217,6 +220,7 @@ class GPLVM:
     def state_dict(self) -> dict[str, Any]:
         self._require_fit()
         return {"latent_dim": self.latent_dim, "seed": self.seed, "max_iter": self.max_iter,
+                "kernel": self.kernel_name,
                 "Y": self._Y.clone(), "Z": self._Z.clone(), "lengthscale": self._ls.clone(),
                 "outputscale": self._s.clone(), "noise": self._noise.clone(),
                 "mu": torch.as_tensor(self._mu), "std": torch.as_tensor(self._std),
@@ -224,7 +228,8 @@ class GPLVM:
 
     @classmethod
     def from_state_dict(cls, state: dict[str, Any]) -> GPLVM:
-        g = cls(state["latent_dim"], state["seed"], state["max_iter"])
+        g = cls(state["latent_dim"], state["seed"], state["max_iter"],
+                state.get("kernel", DEFAULT_KERNEL))
         g._mu, g._std = state["mu"].numpy(), state["std"].numpy()
         g._set_state(state["Y"], state["Z"], state["lengthscale"], state["outputscale"],
                      state["noise"], state["log_joint"])

@@ -28,6 +28,7 @@ from ordirl_batch.constants import DEFAULT_SIGMA
 from ordirl_batch.errors import InputDataError
 
 _LN2 = math.log(2.0)
+_LOG_SQRT_2PI = 0.5 * math.log(2.0 * math.pi)
 
 
 def log1mexp(x: Tensor) -> Tensor:
@@ -97,14 +98,17 @@ class OrdinalLikelihood(_OneDimensionalLikelihood):
         self.n_classes = int(n_classes)
         self.sigma = float(sigma)
         self.quadrature = _GaussHermite64(num_locs)
+        t, w = np.polynomial.hermite.hermgauss(num_locs)
+        self._nodes = (torch.as_tensor(t, dtype=torch.float64),
+                       torch.as_tensor(w, dtype=torch.float64))
         # Bin edges at the tier mid-values 0.5, 1.5, ..., C - 1.5 (Sec. IV).
         self.register_buffer("edges", torch.arange(self.n_classes - 1, dtype=torch.float64) + 0.5)
 
     # --- the density ----------
 
-    def _log_prob_scaled(self, y: Tensor, f: Tensor, scale: Tensor | float,
-                         edges: Tensor | None = None) -> Tensor:
-        """``log(Phi((a_y - f)/s) - Phi((a_{y-1} - f)/s))``, broadcasting ``y`` against ``f``.
+    def _pieces(self, y: Tensor, f: Tensor, scale: Tensor | float, edges: Tensor | None
+                ) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor]:
+        """``(log p, z_hi, z_lo, is_bottom, is_top)`` of Eqs. (1)-(3), broadcast shape.
 
         ``edges``: the bin edges, ``(C - 1,)`` or one row per label ``(..., C - 1)`` whose
         leading shape broadcasts against ``y`` and ``f`` (a rater's offset shifts its row);
@@ -129,7 +133,25 @@ class OrdinalLikelihood(_OneDimensionalLikelihood):
         middle = log_ndtr_diff(z_hi, z_lo)  # Eq. (2)
         bottom = torch.special.log_ndtr(z_hi)  # Eq. (1)
         top = torch.special.log_ndtr(-z_lo)  # Eq. (3): 1 - Phi(z) = Phi(-z)
-        return torch.where(is_bottom, bottom, torch.where(is_top, top, middle))
+        lp = torch.where(is_bottom, bottom, torch.where(is_top, top, middle))
+        return lp, z_hi, z_lo, is_bottom, is_top
+
+    def _log_prob_scaled(self, y: Tensor, f: Tensor, scale: Tensor | float,
+                         edges: Tensor | None = None) -> Tensor:
+        """``log(Phi((a_y - f)/s) - Phi((a_{y-1} - f)/s))``, broadcasting ``y`` against ``f``
+        (and ``edges``, see :meth:`_pieces`)."""
+        return self._pieces(y, f, scale, edges)[0]
+
+    def log_prob_and_grad(self, y: Tensor, f: Tensor, edges: Tensor | None = None,
+                          sigma: Tensor | float | None = None) -> tuple[Tensor, Tensor]:
+        """``(log p(o = y | f), d log p / d f)``, the derivative in closed form:
+        ``(phi(z_lo) - phi(z_hi)) / (sigma p)``, each density ratio taken in log space."""
+        s = self.sigma if sigma is None else sigma
+        lp, z_hi, z_lo, is_bottom, is_top = self._pieces(y, f, s, edges)
+        log_phi = lambda z: -0.5 * z * z - _LOG_SQRT_2PI  # noqa: E731
+        a_lo = torch.where(is_bottom, torch.zeros_like(lp), torch.exp(log_phi(z_lo) - lp))
+        a_hi = torch.where(is_top, torch.zeros_like(lp), torch.exp(log_phi(z_hi) - lp))
+        return lp, (a_lo - a_hi) / s
 
     def log_prob(self, y: Tensor, f: Tensor, edges: Tensor | None = None,
                  sigma: Tensor | float | None = None) -> Tensor:
@@ -171,6 +193,21 @@ class OrdinalLikelihood(_OneDimensionalLikelihood):
         """
         return self.quadrature(lambda f: self.log_prob(observations, f, edges, sigma),
                                function_dist)
+
+    def expected_log_prob_and_grads(self, y: Tensor, mean: Tensor, var: Tensor,
+                                    edges: Tensor | None = None,
+                                    sigma: Tensor | float | None = None
+                                    ) -> tuple[Tensor, Tensor, Tensor]:
+        """``E = E_{N(f; m, v)}[log p(y | f)]`` and its derivatives ``dE/dm``, ``dE/dv``, each
+        ``(n,)``, by Gauss-Hermite quadrature with no autograd: ``dE/dm = E[g]`` and, by Stein's
+        lemma, ``dE/dv = E[g (f - m)] / (2 v)``, ``g = d log p / d f`` in closed form."""
+        t, w = self._nodes
+        root = torch.sqrt(2.0 * var)
+        f = mean.unsqueeze(0) + root.unsqueeze(0) * t.unsqueeze(-1)  # (L, n)
+        lp, g = self.log_prob_and_grad(y, f, edges, sigma)
+        wn = w.unsqueeze(-1) / math.sqrt(math.pi)
+        return ((wn * lp).sum(0), (wn * g).sum(0),
+                (wn * g * t.unsqueeze(-1)).sum(0) / root)
 
     def marginal_log_probs(self, mean: Tensor, var: Tensor, edges: Tensor | None = None,
                            sigma: Tensor | float | None = None) -> Tensor:
