@@ -162,7 +162,7 @@ def test_low_urdf_velocity_limit_slows_the_proposal_and_keeps_its_path(
         np.testing.assert_allclose(promp.fit_weights(tb.positions, n_basis, ridge=0.0),
                                    promp.fit_weights(ta.positions, n_basis, ridge=0.0),
                                    atol=1e-9)
-        assert all(j.velocity_share <= 1 for j in b.preflight.joints)
+        assert all(j.velocity_share <= 1 + 1e-6 for j in b.preflight.joints)  # rounding
 
 
 def test_strict_limits_refuses_with_one_line_and_writes_nothing(fitted_campaign_template,

@@ -51,7 +51,8 @@ class OrdinalGP:
         priors: the tier-scale priors of ``params.py`` (False: none, a wide box only).
         kernel: ``"matern32"`` (Sec. IV), ``"matern52"`` or ``"rbf"``.
         min_rater_labels: a rater with fewer labels is treated as the population.
-        n_restarts: starts of the hyperparameter fit (the first at the paper's initialisation).
+        n_restarts: starts of the hyperparameter fit (the first at the paper's initialisation;
+            one for the sparse model).
         max_iter: L-BFGS-B iterations per start.
         max_full: largest training set fitted as a full VGP; above it, sparse SVGP.
         n_inducing: inducing inputs of the sparse model.
@@ -189,7 +190,8 @@ class OrdinalGP:
             spec = HyperSpec(d, C, len(modelled), self.sigma_fixed, self.learn_thresholds,
                              self.priors)
             pb = self._problem(X, y, rater, 0.5 * (C - 1), spec)
-            starts = FT.starts_for(pb.span, C, self.n_restarts, rng)
+            # Above max_full labels the data pin the hyperparameters down: one start.
+            starts = FT.starts_for(pb.span, C, 1 if sparse else self.n_restarts, rng)
             best = FT.fit_hyper(pb, starts, self.max_iter, Zu)
             h, g, Lam = best.h, best.g, best.Lam
         self._rater_names, self._rater_counts = modelled, dict(counts)
