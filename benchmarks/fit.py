@@ -301,21 +301,29 @@ def part_speed(sizes: list[int], baseline_src: str | None, repeats: int) -> dict
 
 def run_set(seeds: list[int], families: list[str], methods: list[str],
             max_iter: int | None) -> list[dict]:
-    insts = [make_instance(f, s) for f in families for s in seeds]
+    """Every family's instances: our methods, then GPflow on the same instances in one
+    subprocess per family (one TF start-up each; close in time to our fits of that family)."""
     rows = []
-    for inst in insts:
-        t0 = time.perf_counter()
-        res = run_ours(inst, methods, max_iter)
-        rows.append({"family": inst.family, "seed": inst.seed, "n": len(inst.y),
-                     "d": inst.X.shape[1], "C": inst.n_classes, "noise_var": inst.noise_var,
-                     "true_raters": inst.true_raters, "info": inst.info, "methods": res})
-        print(f"{inst.family:10s} seed {inst.seed:5d} n={len(inst.y):4d} d={inst.X.shape[1]} "
-              + " ".join(f"{m}:{r['rmse']:.3f}" for m, r in res.items())
-              + f" ({time.perf_counter() - t0:.1f} s)", flush=True)
-    if "gpflow" in methods:
-        for row, r in zip(rows, run_gpflow(insts), strict=True):
-            if r is not None:
-                row["methods"]["gpflow"] = r
+    for fam in families:
+        insts = [make_instance(fam, s) for s in seeds]
+        fam_rows = []
+        for inst in insts:
+            t0 = time.perf_counter()
+            res = run_ours(inst, methods, max_iter)
+            fam_rows.append({"family": inst.family, "seed": inst.seed, "n": len(inst.y),
+                             "d": inst.X.shape[1], "C": inst.n_classes,
+                             "noise_var": inst.noise_var, "true_raters": inst.true_raters,
+                             "info": inst.info, "methods": res})
+            print(f"{inst.family:10s} seed {inst.seed:5d} n={len(inst.y):4d} d={inst.X.shape[1]} "
+                  + " ".join(f"{m}:{r['rmse']:.3f}" for m, r in res.items())
+                  + f" ({time.perf_counter() - t0:.1f} s)", flush=True)
+        if "gpflow" in methods:
+            for row, r in zip(fam_rows, run_gpflow(insts), strict=True):
+                if r is not None:
+                    row["methods"]["gpflow"] = r
+                    print(f"{fam:10s} seed {row['seed']:5d} gpflow:{r['rmse']:.3f} "
+                          f"({r['fit_s']:.2f} s fit)", flush=True)
+        rows += fam_rows
     return rows
 
 

@@ -24,12 +24,18 @@ if __package__ in (None, ""):
 from benchmarks.fit import REPORTING_BASE, run_ours  # noqa: E402
 from benchmarks.fit_families import make_instance  # noqa: E402
 
+FIRST = {"SIGMA_PRIOR": (0.25, 1.0), "LS_PRIOR": (0.25, 1.5), "OS_PRIOR_SD": 1.0}
 CONFIGS = {
-    "first": {},  # sigma median 0.25 log-sd 1; lengthscale median span/4 log-sd 1.5
-    "sigma0.5": {"SIGMA_PRIOR": (0.5, 1.0)},
-    "ls_sd0.75": {"LS_PRIOR": (0.25, 0.75)},
-    "no_ls_prior": {"LS_PRIOR": (0.25, 1e6)},
-    "sigma0.5+ls_sd0.75": {"SIGMA_PRIOR": (0.5, 1.0), "LS_PRIOR": (0.25, 0.75)},
+    # first round: sigma median 0.25 log-sd 1; lengthscale median span/4 log-sd 1.5
+    "first": FIRST,
+    "sigma0.5": {**FIRST, "SIGMA_PRIOR": (0.5, 1.0)},
+    "ls_sd0.75": {**FIRST, "LS_PRIOR": (0.25, 0.75)},
+    "no_ls_prior": {**FIRST, "LS_PRIOR": None},
+    "sigma0.5+ls_sd0.75": {**FIRST, "SIGMA_PRIOR": (0.5, 1.0), "LS_PRIOR": (0.25, 0.75)},
+    # second round; "sigma0.5+no_ls" became the default
+    "sigma0.5+no_ls": {**FIRST, "SIGMA_PRIOR": (0.5, 1.0), "LS_PRIOR": None},
+    "sigma0.5+no_ls+os_sd2": {**FIRST, "SIGMA_PRIOR": (0.5, 1.0), "LS_PRIOR": None,
+                              "OS_PRIOR_SD": 2.0},
 }
 
 

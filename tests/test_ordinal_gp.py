@@ -38,7 +38,7 @@ def test_hyperparameters_are_plain_and_initialised_at_a_tenth_of_the_span(tier_d
     assert all(isinstance(v, float) for v in h["lengthscale"])
     span = X.max(0) - X.min(0)
     np.testing.assert_allclose(h["lengthscale"], span / 10, rtol=1e-12)  # Sec. IV
-    assert h["sigma"] == 0.25 and h["mean"] == 1.0
+    assert h["sigma"] == 0.5 and h["mean"] == 1.0  # sigma starts at its prior median
 
 
 def test_same_seed_same_model(tier_data, fast_gp):

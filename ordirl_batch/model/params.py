@@ -3,14 +3,13 @@
 Every value below follows from the tier scale (tiers ``0..C-1``, bin edges at the mid-values, a
 tier one unit wide) or from the input span, never from a task:
 
-- probit noise ``sigma``: log-normal, median a quarter of a tier (Sec. IV's 0.25), log-sd 1;
+- probit noise ``sigma``: log-normal, median half a tier, log-sd 1 (and the start of the fit);
   bounded to ``[0.02, 3]`` tiers;
 - kernel output scale ``s`` (variance of ``f`` around the middle tier): log-normal with median
   ``((C - 1) / 2)^2`` (one prior sd reaches the end tiers), log-sd 1; its runaway is bounded by
   construction: ``sqrt(s) <= C - 1``, a prior sd of the whole tier range (what lets ``f`` grow
   past the end tiers without limit, DESIGN.md, is capped there);
-- lengthscales: log-normal, median a quarter of each input's span, log-sd 1.5 (a weak pull away
-  from the collapse that 20 labels cannot rule out); bounded to ``[0.01, 10]`` spans;
+- lengthscales: no prior, bounded to ``[0.01, 10]`` spans of each input;
 - inner bin edges (``C >= 4``): the outer two are pinned at ``0.5`` and ``C - 1.5`` (they fix the
   scale, Chu and Ghahramani 2005); the ``C - 2`` inner gaps are ``(C - 2) softmax([0, eta])``,
   ordered by construction, ``eta ~ N(0, 0.5^2)`` (gaps within a factor 1.6 of equal at one sd);
@@ -19,6 +18,12 @@ tier one unit wide) or from the input span, never from a task:
   population. The offsets are centred (they sum to zero over the modelled raters): the
   population is the average rater, and a common shift of ``f`` and every edge, which no label
   can see, is removed by construction.
+
+Chosen on the TUNING seeds of ``benchmarks/fit.py`` only (``benchmarks/fit_tune.py``, see
+``benchmarks/RESULTS.md``): a sigma median of 0.5 instead of 0.25 gave a better held-out tier
+log-likelihood and calibration at the same RMSE; the lengthscale prior of the earlier model (median
+a quarter of the span, log-sd 1.5) changed nothing there and was removed; a wider output-scale
+prior (log-sd 2) was worse.
 """
 
 from __future__ import annotations
@@ -33,9 +38,9 @@ from torch import Tensor
 F64 = torch.float64
 
 LS_BOUNDS = (1e-2, 10.0)  # times the span
-LS_PRIOR = (0.25, 1.5)  # median (times the span), log-sd
+LS_PRIOR: tuple[float, float] | None = None  # (median times the span, log-sd); None: no prior
 SIGMA_BOUNDS = (0.02, 3.0)  # tiers
-SIGMA_PRIOR = (0.25, 1.0)  # median (tiers), log-sd
+SIGMA_PRIOR = (0.5, 1.0)  # median (tiers), log-sd
 OS_PRIOR_SD = 1.0  # log-sd of s around ((C - 1) / 2)^2
 OS_MIN = 1e-3  # lower bound of s, times its median
 EDGE_PRIOR_SD = 0.5
@@ -174,8 +179,10 @@ class HyperSpec:
         if not self.priors:
             return theta.sum() * 0.0
         d, i = self.d, self.d + 1
-        centre = torch.as_tensor(np.log(LS_PRIOR[0] * span), dtype=F64)
-        lp = -0.5 * ((theta[:d] - centre) / LS_PRIOR[1]).pow(2).sum()
+        lp = theta.sum() * 0.0
+        if LS_PRIOR is not None:
+            centre = torch.as_tensor(np.log(LS_PRIOR[0] * span), dtype=F64)
+            lp = lp - 0.5 * ((theta[:d] - centre) / LS_PRIOR[1]).pow(2).sum()
         lp = lp - 0.5 * ((theta[d] - math.log(os_median(self.n_classes))) / OS_PRIOR_SD) ** 2
         if self.sigma is None:
             lp = lp - 0.5 * ((theta[i] - math.log(SIGMA_PRIOR[0])) / SIGMA_PRIOR[1]) ** 2
