@@ -175,15 +175,22 @@ def summarise(rows: list[dict], methods: list[str]) -> dict[str, dict[str, dict[
     return out
 
 
-def print_tables(summary: dict, methods: list[str]) -> None:
+def tables(summary: dict, methods: list[str]) -> str:
+    """One markdown table per metric: family rows, method columns, mean ± 95% CI."""
+    out = []
     for k in METRICS:
-        print(f"\n{k} (mean ± 95% CI over reporting instances)")
-        print("| family | " + " | ".join(methods) + " |")
-        print("|---" * (len(methods) + 1) + "|")
+        out.append(f"\n{k} (mean ± 95% CI over the set's instances)\n")
+        out.append("| family | " + " | ".join(methods) + " |")
+        out.append("|---" * (len(methods) + 1) + "|")
         for fam, by in summary.items():
             cells = [f"{by[m][k]:.3f} ± {by[m][k + '_ci']:.3f}" if m in by and k in by[m]
                      else "-" for m in methods]
-            print(f"| {fam} | " + " | ".join(cells) + " |")
+            out.append(f"| {fam} | " + " | ".join(cells) + " |")
+    return "\n".join(out)
+
+
+def print_tables(summary: dict, methods: list[str]) -> None:
+    print(tables(summary, methods))
 
 
 def targets(rows: list[dict], summary: dict) -> dict[str, Any]:
@@ -341,7 +348,16 @@ def main(argv: list[str] | None = None) -> dict:
                    help="checkout of the code before the change, timed in part 2")
     p.add_argument("--out", type=Path, default=Path(__file__).resolve().parent / "results"
                    / "fit_suite.json")
+    p.add_argument("--tables-from", type=Path, default=None,
+                   help="print the markdown tables of a saved results file and stop")
     args = p.parse_args(argv)
+    if args.tables_from is not None:
+        saved = json.loads(args.tables_from.read_text())
+        for name in ("tuning", "reporting"):
+            if name in saved:
+                print(f"\n## {name}\n" + tables(saved[name]["summary"], saved["methods"]))
+                print(json.dumps(saved[name]["targets"], indent=1))
+        return saved
     import torch
 
     torch.set_num_threads(1)
