@@ -199,7 +199,7 @@ class GPLVM:
 
         def loss(x: Tensor) -> Tensor:
             Z = x.reshape(m, q)
-            Ks = matern32(Z, self._Z, self._ls, self._s)
+            Ks = self._kernel(Z, self._Z, self._ls, self._s)
             sq = (Y - Ks @ self._alpha).pow(2).sum(1)  # (m,)
             return (0.5 * sq / self._noise + 0.5 * Z.pow(2).sum(1)).sum()
 
