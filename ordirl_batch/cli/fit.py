@@ -101,8 +101,8 @@ def fit_command(campaign: CampaignDir = Path("campaign"), latent_dim: LatentDim 
         out.print("k-fold check: skipped")
     h = r.hyperparameters["reward"]
     out.print(f"reward: {h['kernel']} lengthscales {_fmt(h['lengthscale'])}, output scale "
-              f"{h['outputscale']:.3g}, sigma {h['sigma']:.3g}, tier edges "
-              f"{_fmt(h['thresholds'])}, ELBO {r.elbo:.3f}")
+              f"{h['outputscale']:.3g}, ELBO {r.elbo:.3f}")
+    out.print(f"  probit noise sigma {h['sigma']:.3g}, tier edges {_fmt(h['thresholds'])}")
     for name, e in r.raters.items():
         how = "too few labels: the population" if e["pooled"] else (
             "strict" if e["offset"] > 0 else "lenient")
