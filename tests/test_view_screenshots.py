@@ -134,3 +134,30 @@ def test_a_viewer_without_an_adapter_is_a_viewer_error_that_says_so(monkeypatch)
     with pytest.raises(ViewerError) as err:
         HeadlessViewer(size=(320, 200), timeout=30)
     assert err.value.no_adapter and "\n" not in str(err.value)
+
+
+def test_the_viewer_dies_with_the_process_that_started_it(tmp_path):
+    """A killed test run leaves no headless viewer behind (it would hold a core)."""
+    import os
+    import subprocess
+    import sys
+    import time
+
+    if vulkan_missing() is not None:
+        pytest.skip(vulkan_missing())
+    script = ("import os\nfrom ordirl_batch.view.screenshots import HeadlessViewer\n"
+              "v = HeadlessViewer(size=(320, 200))\nprint(v._proc.pid, flush=True)\nos._exit(0)\n")
+    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                         timeout=120, check=True,
+                         env={**os.environ, "PYTHONPATH": str(Path(__file__).parents[1])})
+    pid = int(out.stdout.strip())
+    stat = Path(f"/proc/{pid}/stat")
+    for _ in range(100):
+        try:  # gone, or a zombie waiting for init to reap it
+            if stat.read_text().rsplit(")", 1)[1].split()[0] == "Z":
+                return
+        except (FileNotFoundError, ProcessLookupError):
+            return
+        time.sleep(0.1)
+    os.kill(pid, 9)
+    pytest.fail(f"viewer {pid} outlived its parent")

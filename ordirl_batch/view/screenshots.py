@@ -63,11 +63,29 @@ def vulkan_missing() -> str | None:
 
 
 def _rerun_exe() -> str:
+    """The viewer binary: the one the ``rerun-sdk`` wheel bundles (``rerun_cli/rerun``; its
+    ``bin/rerun`` is a Python shim that would stand between us and the viewer), else ``rerun``
+    beside this Python or on ``PATH``."""
+    try:
+        import rerun_cli
+
+        bundled = Path(rerun_cli.__file__).with_name("rerun")
+        if bundled.is_file() and os.access(bundled, os.X_OK):
+            return str(bundled)
+    except ImportError:
+        pass
     beside = Path(sys.executable).with_name("rerun")
     exe = str(beside) if beside.is_file() else shutil.which("rerun")
     if exe is None:
         raise ViewerError("no `rerun` executable (pip install rerun-sdk)")
     return exe
+
+
+def _die_with_parent() -> None:
+    """In the child before exec (Linux): SIGTERM when the process that started it dies, so that
+    no headless viewer outlives a killed test run."""
+    if sys.platform.startswith("linux"):
+        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
 
 
 def _free_port() -> int:
@@ -114,7 +132,8 @@ class HeadlessViewer:
                f"{size[0]}x{size[1]}", "--bind", "127.0.0.1", "--port", str(self.port),
                "--hide-welcome-screen"]
         self._proc = subprocess.Popen(cmd, stdout=self._log, stderr=subprocess.STDOUT,
-                                      stdin=subprocess.DEVNULL, start_new_session=True)
+                                      stdin=subprocess.DEVNULL, start_new_session=True,
+                                      preexec_fn=_die_with_parent)
         try:
             self.client = self._connect()
         except BaseException:
