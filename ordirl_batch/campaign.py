@@ -1,24 +1,41 @@
-"""The campaign directory: its paths, ``manifest.json`` and ``dataset.parquet``.
+"""The campaign directory: its paths, ``manifest.json``, the dataset, and how a write commits.
 
 :class:`Manifest` is a frozen record checked against ``schemas/manifest.schema.json``;
-:class:`Campaign` reads and writes the two files atomically (temp file + ``os.replace``), and
-checks ``dataset.parquet`` against ``schemas/dataset.schema.json`` (column names and dtypes).
+:class:`Campaign` reads the campaign and commits changes to it, and checks the dataset against
+``schemas/dataset.schema.json`` (column names and dtypes).
+
+The commit protocol (one point of truth). Every write is a new *generation* ``g``: the files it
+changes are written under new names (``dataset-<g>.parquet``, ``model-<g>/``, or a new
+``proposals/iter_XXX/``) that nothing refers to yet, and then ``manifest.json``, which names the
+current generation's files (``files``) and counts the batches (``iteration``), is replaced with
+one ``os.replace``. That replace is the commit: a kill before it leaves the campaign as it was
+(the new files are garbage), a kill after it leaves the new campaign. Generation files are never
+changed once named, so a reader that read the manifest reads a consistent snapshot; a commit
+removes only the files neither it nor the generation before it names (a reader that started on
+the previous generation still finds its files). Writers hold the campaign lock
+(:meth:`Campaign.lock`) for their whole read-modify-write; the first thing a writer does under it
+is remove what an interrupted writer left (:meth:`Campaign.recover`).
 """
 
 from __future__ import annotations
 
 import contextlib
 import dataclasses
+import functools
+import inspect
+import io
+import os
 import re
-from collections.abc import Iterator, Mapping, Sequence
+import shutil
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import polars as pl
 
-from ordirl_batch import atomic
+from ordirl_batch import atomic, lock
 from ordirl_batch.constants import (
     DATASET_FILE,
     MANIFEST_FILE,
@@ -26,9 +43,10 @@ from ordirl_batch.constants import (
     PROPOSALS_DIR,
     RECORDING_FILE,
 )
-from ordirl_batch.errors import CampaignError, OrdirlError
+from ordirl_batch.errors import CampaignError, OrdirlError, OutputError
 from ordirl_batch.schemas import load_schema, read_json, validate
 
+F = TypeVar("F", bound=Callable[..., Any])
 FORMAT_VERSION = 1
 _VERSIONED_PACKAGES = ("ordirl-batch", "numpy", "polars", "mcap", "mcap-ros2-support")
 
@@ -75,6 +93,9 @@ class TopicLayout:
 
 
 _ITER_RE = re.compile(r"^iter_(\d{3,})$")  # iter_001 ... iter_999, iter_1000 ...
+_GENERATION_RE = {"dataset": re.compile(r"^dataset(?:-(\d+))?\.parquet$"),
+                  "model": re.compile(r"^model(?:-(\d+))?$")}
+_LEGACY_NAMES = {"dataset": DATASET_FILE, "model": MODEL_DIR}  # generation 0
 
 
 @dataclass(frozen=True)
@@ -98,6 +119,11 @@ class Manifest:
         channel_layout: the topics read, in column order (several on a bimanual rig); their
             ``channels`` concatenated are ``channels``. ``topic``/``schema_name`` are the first
             entry's. Absent in older manifests: see :attr:`layout`.
+        generation: number of the commit that wrote this manifest (0 before any, or a campaign
+            written before generations existed). Set by :meth:`Campaign.commit`.
+        files: ``"dataset"`` / ``"model"`` -> the current generation's file or folder name.
+            Set by :meth:`Campaign.commit`; use :meth:`Campaign.dataset_path_of` and
+            :meth:`Campaign.model_dir_of` rather than reading it.
     """
 
     tiers: tuple[str, ...]
@@ -112,8 +138,11 @@ class Manifest:
     format_version: int = FORMAT_VERSION
     dtw_reference: tuple[float, ...] | None = None
     channel_layout: tuple[TopicLayout, ...] | None = None
+    generation: int = 0
+    files: Mapping[str, str] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "files", dict(self.files))
         if self.channel_layout is not None:
             layout = tuple(e if isinstance(e, TopicLayout) else TopicLayout(**e)
                            for e in self.channel_layout)
@@ -175,6 +204,8 @@ class Manifest:
             **({} if self.dtw_reference is None else {"dtw_reference": list(self.dtw_reference)}),
             **({} if self.channel_layout is None else
                {"channel_layout": [e.to_json() for e in self.channel_layout]}),
+            **({} if not self.generation else {"generation": self.generation,
+                                               "files": dict(self.files)}),
         }
 
     @classmethod
@@ -243,13 +274,34 @@ class Campaign:
     def manifest_path(self) -> Path:
         return self.root / MANIFEST_FILE
 
+    def _current(self) -> Manifest | None:
+        return self.read_manifest() if self.exists() else None
+
+    def _name_of(self, kind: str, manifest: Manifest | None) -> str:
+        if manifest is None or manifest.generation == 0:  # before generations: fixed names
+            return _LEGACY_NAMES[kind]
+        return manifest.files.get(kind, _LEGACY_NAMES[kind])
+
+    def dataset_path_of(self, manifest: Manifest | None) -> Path:
+        """The dataset file that ``manifest`` names (of its generation)."""
+        return self.root / self._name_of("dataset", manifest)
+
+    def model_dir_of(self, manifest: Manifest | None) -> Path:
+        """The model folder that ``manifest`` names; it does not exist when nothing is fitted."""
+        if manifest is not None and manifest.generation and "model" not in manifest.files:
+            return self.root / MODEL_DIR  # never created by a generation: absent
+        return self.root / self._name_of("model", manifest)
+
     @property
     def dataset_path(self) -> Path:
-        return self.root / DATASET_FILE
+        """The current dataset file (reads the manifest; a reader that needs a consistent
+        snapshot keeps the manifest it read and uses :meth:`dataset_path_of`)."""
+        return self.dataset_path_of(self._current())
 
     @property
     def model_dir(self) -> Path:
-        return self.root / MODEL_DIR
+        """The current model folder (see :attr:`dataset_path`)."""
+        return self.model_dir_of(self._current())
 
     @property
     def proposals_dir(self) -> Path:
@@ -263,8 +315,18 @@ class Campaign:
         """``proposals/iter_XXX`` for a proposal batch."""
         return self.proposals_dir / f"iter_{int(iteration):03d}"
 
-    def iteration_dirs(self) -> list[tuple[int, Path]]:
-        """``(k, proposals/iter_XXX)`` for every proposal batch folder present, by ``k``."""
+    def iteration_dirs(self, manifest: Manifest | None = None) -> list[tuple[int, Path]]:
+        """``(k, proposals/iter_XXX)`` for every committed proposal batch folder, by ``k``.
+
+        A folder numbered above ``manifest.iteration`` (the current manifest's by default) was
+        never committed (its propose was interrupted): it is not listed.
+        """
+        manifest = manifest or self._current()
+        if manifest is None:
+            return []
+        return [(k, p) for k, p in self._batch_folders() if k <= manifest.iteration]
+
+    def _batch_folders(self) -> list[tuple[int, Path]]:
         if not self.proposals_dir.is_dir():
             return []
         found = [(int(m.group(1)), p) for p in self.proposals_dir.iterdir()
@@ -281,15 +343,12 @@ class Campaign:
             raise CampaignError("no campaign manifest here (run `ordirl ingest` first)", path)
         return Manifest.from_json(read_json(path, "manifest", error=CampaignError), path)
 
-    def write_manifest(self, manifest: Manifest) -> None:
-        with _writing(self.manifest_path):
-            atomic.write_json(self.manifest_path, manifest.to_json())
-
     # --- dataset --------------------------------------------------------------------------------
     def read_dataset(self, manifest: Manifest | None = None) -> pl.DataFrame:
-        """``dataset.parquet`` as a polars frame (``tier`` an Enum of the manifest's tiers)."""
+        """The dataset ``manifest`` names (the current one by default) as a polars frame
+        (``tier`` an Enum of the manifest's tiers)."""
         manifest = manifest or self.read_manifest()
-        path = self.dataset_path
+        path = self.dataset_path_of(manifest)
         if not path.is_file():
             raise CampaignError("no dataset in this campaign (run `ordirl ingest` first)", path)
         try:
@@ -300,31 +359,244 @@ class Campaign:
         check_dataset(df, manifest, path)
         return df
 
+    # --- writing: the lock and the commit -------------------------------------------------------
+    @contextlib.contextmanager
+    def lock(self, stage: str, wait: float = lock.DEFAULT_WAIT_S, create: bool = False,
+             notify: Callable[[str], None] | None = None) -> Iterator[None]:
+        """Hold the campaign's write lock (``ordirl_batch.lock``) for a whole read-modify-write,
+        and first remove what an interrupted writer left (:meth:`recover`).
+
+        Args:
+            stage: the command, for the holder record another writer's error line shows.
+            wait: seconds to wait for another writer (a line on stderr says so), then a
+                :class:`CampaignError` naming its pid and command.
+            create: make the campaign folder if missing (``ingest``); otherwise a missing
+                folder is the "no campaign here" error.
+        """
+        created = create and not self.root.exists()
+        if create:
+            with _writing(self.root):
+                self.root.mkdir(parents=True, exist_ok=True)
+        elif not self.root.is_dir():
+            raise CampaignError("no campaign manifest here (run `ordirl ingest` first)",
+                                self.manifest_path)
+        try:
+            with contextlib.ExitStack() as stack:
+                with _writing(self.root):
+                    stack.enter_context(lock.campaign_lock(self.root, stage, wait, notify))
+                    self.recover()
+                yield
+        except BaseException:
+            if created and not self.exists():  # a first write that failed leaves no folder
+                for name in (lock.LOCK_FILE, lock.HOLDER_FILE):
+                    with contextlib.suppress(OSError):
+                        (self.root / name).unlink()
+                with contextlib.suppress(OSError):
+                    self.root.rmdir()
+            raise
+
+    def recover(self) -> list[Path]:
+        """Remove what an interrupted writer left: temp files and folders, generation files
+        newer than the manifest, batch folders it does not count. Call under the lock.
+
+        Returns the paths removed.
+        """
+        manifest = self._current()
+        generation = 0 if manifest is None else manifest.generation
+        removed: list[Path] = []
+        for folder in (self.root, self.proposals_dir):
+            if not folder.is_dir():
+                continue
+            for p in folder.iterdir():
+                if _is_temp(p) or (folder == self.root and _generation_of(p.name) > generation):
+                    removed.append(p)
+        for k, p in self._batch_folders():
+            if manifest is None or k > manifest.iteration:
+                removed.append(p)
+        for p in removed:
+            _remove(p)
+        return removed
+
+    @contextlib.contextmanager
+    def commit(self, manifest: Manifest | None = None) -> Iterator[Commit]:
+        """Commit one new generation of the campaign (see the module docstring).
+
+        Yields a :class:`Commit`: write the changed files through it (``write_dataset``,
+        ``new_model_dir``, or a batch folder written beside), set ``commit.manifest`` if it
+        changes; on a normal exit the manifest naming them replaces the old one, the commit
+        point. On an exception nothing is committed and the new files are removed.
+
+        Takes the campaign lock if this process does not hold it yet.
+
+        Raises:
+            CampaignError: the campaign on disk is not the generation ``manifest`` was read
+                from (written meanwhile by a process that did not hold the lock).
+        """
+        with self.lock("write", create=True):
+            base = self._current()
+            if (manifest is not None and base is not None and manifest.generation
+                    and manifest.generation != base.generation):
+                raise CampaignError(f"the campaign changed while this command ran (generation "
+                                    f"{base.generation}, read {manifest.generation})",
+                                    self.manifest_path)
+            base_files = self._files_of(base)
+            generation = (0 if base is None else base.generation) + 1
+            c = Commit(self, generation, manifest or base)
+            try:
+                yield c
+            except BaseException:
+                c.discard()
+                raise
+            if c.manifest is None:
+                raise CampaignError("nothing to commit: no manifest", self.manifest_path)
+            files = dict(base_files)
+            files.update(c.files)
+            new = c.manifest.replace(generation=generation, files=files)
+            with _writing(self.manifest_path):
+                atomic.write_json(self.manifest_path, new.to_json())  # the commit point
+            c.manifest = new
+            with contextlib.suppress(OSError):  # garbage only: the next commit tries again
+                self._collect(keep=set(files.values()) | set(base_files.values()))
+
+    def _files_of(self, manifest: Manifest | None) -> dict[str, str]:
+        """The file names a manifest refers to (the fixed names that exist, before generations)."""
+        if manifest is None:
+            return {}
+        if manifest.generation:
+            return dict(manifest.files)
+        out = {}
+        if (self.root / DATASET_FILE).is_file():
+            out["dataset"] = DATASET_FILE
+        if (self.root / MODEL_DIR).is_dir():
+            out["model"] = MODEL_DIR
+        return out
+
+    def _collect(self, keep: set[str]) -> None:
+        """Remove generation files that neither ``keep`` names (after a commit)."""
+        for p in self.root.iterdir():
+            if _generation_of(p.name) >= 0 and p.name not in keep:
+                _remove(p)
+
+    # Single-file conveniences (each one commit).
+    def write_manifest(self, manifest: Manifest) -> None:
+        """Commit a changed manifest (same files)."""
+        with self.commit(manifest) as c:
+            c.manifest = manifest
+
     def write_dataset(self, df: pl.DataFrame, manifest: Manifest | None = None) -> None:
-        manifest = manifest or self.read_manifest()
-        check_dataset(df, manifest, self.dataset_path)
-        with _writing(self.dataset_path):
-            atomic.write_with(self.dataset_path, lambda tmp: df.write_parquet(tmp))
+        """Commit a new dataset under the current (or the given) manifest."""
+        with self.commit(manifest) as c:
+            c.write_dataset(df)
 
     def write(self, manifest: Manifest, df: pl.DataFrame) -> None:
-        """Write manifest and dataset together: both temp files are made before either replace."""
-        check_dataset(df, manifest, self.dataset_path)
-        with _writing(self.root):
-            self.root.mkdir(parents=True, exist_ok=True)
-            with atomic.atomic_path(self.dataset_path) as tmp_ds, \
-                    atomic.atomic_path(self.manifest_path) as tmp_man:
-                df.write_parquet(tmp_ds)
-                tmp_man.write_text(atomic.json_text(manifest.to_json()))
-        # atomic_path replaced the manifest first, then the dataset (exit order of the contexts).
+        """Commit manifest and dataset together (one generation)."""
+        check_dataset(df, manifest, self.dataset_path_of(None))
+        if not self.root.is_dir():
+            with _writing(self.root):
+                self.root.mkdir(parents=True, exist_ok=True)
+        with self.commit(manifest) as c:
+            c.manifest = manifest
+            c.write_dataset(df)
+
+
+def writes_campaign(stage: str, create: bool = False,
+                    arg: str = "campaign_dir") -> Callable[[F], F]:
+    """Decorate a stage function whose ``arg`` is the campaign folder: the whole call holds the
+    campaign lock (:meth:`Campaign.lock`). The function gains a keyword ``wait`` (seconds to
+    wait for another writer, default :data:`ordirl_batch.lock.DEFAULT_WAIT_S`)."""
+
+    def decorate(fn: F) -> F:
+        signature = inspect.signature(fn)
+
+        @functools.wraps(fn)
+        def wrapper(*args: Any, wait: float = lock.DEFAULT_WAIT_S, **kwargs: Any) -> Any:
+            root = signature.bind(*args, **kwargs).arguments[arg]
+            with Campaign(root).lock(stage, wait=wait, create=create):
+                return fn(*args, **kwargs)
+
+        return wrapper  # type: ignore[return-value]
+
+    return decorate
+
+
+class Commit:
+    """One generation being written (from :meth:`Campaign.commit`).
+
+    Attributes:
+        generation: its number ``g``.
+        manifest: the manifest it will commit (the current one unless changed).
+        files: kind -> new file name written so far.
+    """
+
+    def __init__(self, campaign: Campaign, generation: int, manifest: Manifest | None):
+        self.campaign = campaign
+        self.generation = generation
+        self.manifest = manifest
+        self.files: dict[str, str] = {}
+
+    def write_dataset(self, df: pl.DataFrame) -> Path:
+        """Write ``dataset-<g>.parquet`` (checked against the manifest) and return its path."""
+        if self.manifest is None:
+            raise CampaignError("a dataset needs a manifest", self.campaign.manifest_path)
+        path = self.campaign.root / f"dataset-{self.generation}.parquet"
+        check_dataset(df, self.manifest, path)
+        buf = io.BytesIO()
+        df.write_parquet(buf)
+        self.files["dataset"] = path.name
+        with _writing(path):
+            atomic.write_new(path, buf.getvalue())
+        return path
+
+    def new_model_dir(self) -> Path:
+        """An empty ``model-<g>/`` to write the model into."""
+        path = self.campaign.root / f"model-{self.generation}"
+        self.files["model"] = path.name
+        with _writing(path):
+            path.mkdir()
+        return path
+
+    def discard(self) -> None:
+        """Remove everything written for this generation (and any batch folder it made)."""
+        self.files.clear()
+        self.campaign.recover()
+
+
+def _generation_of(name: str) -> int:
+    """The generation a dataset/model name belongs to (0 for the fixed names), -1 if neither."""
+    for pattern in _GENERATION_RE.values():
+        m = pattern.match(name)
+        if m:
+            return int(m.group(1) or 0)
+    return -1
+
+
+def _is_temp(p: Path) -> bool:
+    """A temp file or folder of ours: ``.<name>.<random>.tmp`` (atomic), ``.model.old`` and
+    ``.iter_XXX.<random>`` (earlier versions)."""
+    name = p.name
+    return name.startswith(".") and (name.endswith(atomic.TMP_SUFFIX) or name == ".model.old"
+                                     or name.startswith(".iter_"))
+
+
+def _remove(p: Path) -> None:
+    if p.is_dir() and not p.is_symlink():
+        shutil.rmtree(p, ignore_errors=True)
+    else:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(p)
 
 
 @contextlib.contextmanager
 def _writing(path: Path) -> Iterator[None]:
-    """Turn a failed write (a file where the folder should be, no permission) into one line."""
+    """Turn a failed write (a full disk, a file where the folder should be, no permission) into
+    one line naming the file."""
     try:
         yield
+    except OutputError as e:
+        raise CampaignError(f"cannot write the campaign: {e}") from None
     except OSError as e:
-        raise CampaignError(f"cannot write the campaign ({e.strerror or e})", path) from None
+        raise CampaignError(f"cannot write the campaign ({e.strerror or e})",
+                            e.filename or path) from None
 
 
 def tier_index(df: pl.DataFrame) -> list[int]:
@@ -332,5 +604,6 @@ def tier_index(df: pl.DataFrame) -> list[int]:
     return df["tier"].to_physical().fill_null(-1).cast(pl.Int64).to_list()
 
 
-__all__: Sequence[str] = ("Campaign", "Manifest", "TopicLayout", "check_dataset", "dataset_columns",
-                          "dataset_dtypes", "empty_dataset", "package_versions", "tier_index")
+__all__: Sequence[str] = ("Campaign", "Commit", "Manifest", "TopicLayout", "check_dataset",
+                          "dataset_columns", "dataset_dtypes", "empty_dataset", "package_versions",
+                          "tier_index", "writes_campaign")

@@ -30,6 +30,7 @@ PROPOSAL_METADATA = "ordirl.proposal"
 MANIFEST_FILE = "manifest.json"
 DATASET_FILE = "dataset.parquet"
 MODEL_DIR = "model"
+MODEL_METADATA_FILE = "metadata.json"  # inside the model folder
 PROPOSALS_DIR = "proposals"
 RECORDING_FILE = "ordirl.rrd"
 LABELS_TEMPLATE_FILE = "labels_template.csv"

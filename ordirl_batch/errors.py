@@ -41,3 +41,7 @@ class ModelError(OrdirlError):
 
 class LimitError(OrdirlError):
     """A proposal that would exceed a joint limit, refused under ``--strict-limits``."""
+
+
+class OutputError(OrdirlError):
+    """A file or folder that cannot be written (full disk, no permission, a file in the way)."""

@@ -10,8 +10,8 @@ from typing import Any
 import numpy as np
 
 from ordirl_batch.campaign import Campaign, tier_index
-from ordirl_batch.constants import MANIFEST_FILE
-from ordirl_batch.errors import CampaignError
+from ordirl_batch.constants import MANIFEST_FILE, MODEL_METADATA_FILE
+from ordirl_batch.errors import CampaignError, ModelError
 from ordirl_batch.schemas import read_json
 
 
@@ -51,6 +51,7 @@ class StatusReport:
     batches: tuple[BatchStatus, ...]
     model_fitted: bool
     mislabels: tuple[str, ...] = ()  # episodes the saved model flags as likely mislabels (#11)
+    model_problem: str | None = None  # why a model folder present cannot be used
 
     def to_json(self) -> dict[str, Any]:
         out = asdict(self)
@@ -65,8 +66,23 @@ def table_ii(tiers: np.ndarray) -> tuple[float | None, float | None]:
     return float(np.mean(tiers)), float(np.std(tiers))
 
 
+def _model_state(folder: Path) -> tuple[bool, str | None]:
+    """``(fitted, problem)``: a model counts as fitted only if its metadata reads and checks."""
+    if not folder.is_dir():
+        return False, None
+    try:
+        read_json(folder / MODEL_METADATA_FILE, "model metadata", "model", ModelError)
+    except ModelError as e:
+        return False, str(e)
+    return True, None
+
+
 def campaign_status(campaign_dir: str | Path) -> StatusReport:
-    """Read the campaign (manifest, dataset, proposal folders) and summarise it."""
+    """Read the campaign (manifest, dataset, proposal folders) and summarise it.
+
+    Everything comes from one snapshot: the manifest read first names the dataset, the model
+    and the batch folders read after it (a commit meanwhile does not mix two states).
+    """
     campaign = Campaign(campaign_dir)
     manifest = campaign.read_manifest()
     df = campaign.read_dataset(manifest)
@@ -88,19 +104,21 @@ def campaign_status(campaign_dir: str | Path) -> StatusReport:
     ids = df["episode_id"].to_list()
     labelled_ids = {e for e, k in zip(ids, idx.tolist(), strict=True) if k >= 0}
     known = set(ids)
-    for k, folder in campaign.iteration_dirs():
+    for k, folder in campaign.iteration_dirs(manifest):
         if not (folder / MANIFEST_FILE).is_file():
             continue
         obj = read_json(folder / MANIFEST_FILE, "proposal manifest", "proposals", CampaignError)
         pids = [str(e["episode_id"]) for e in obj["proposals"]]
         batches.append(BatchStatus(k, len(pids), sum(p in known for p in pids),
                                    sum(p in labelled_ids for p in pids)))
+    model_dir = campaign.model_dir_of(manifest)
+    fitted, problem = _model_state(model_dir)
     return StatusReport(
         campaign=str(campaign.root), tiers=tuple(names), manifest_iteration=manifest.iteration,
         n_episodes=df.height, n_labelled=int(np.sum(idx >= 0)),
         per_tier=counts(np.ones(df.height, dtype=bool)), iterations=tuple(iterations),
-        batches=tuple(batches), model_fitted=campaign.model_dir.is_dir(),
-        mislabels=model_mislabels(campaign.model_dir))
+        batches=tuple(batches), model_fitted=fitted,
+        mislabels=model_mislabels(model_dir) if fitted else (), model_problem=problem)
 
 
 def model_mislabels(model_dir: Path) -> tuple[str, ...]:

@@ -36,7 +36,7 @@ def test_manifest_round_trip_and_validation(tmp_path):
     c = Campaign(tmp_path / "camp")
     assert not c.exists()
     c.write_manifest(m)
-    assert c.exists() and c.read_manifest() == m
+    assert c.exists() and c.read_manifest() == m.replace(generation=1)
     assert m.replace(iteration=3).iteration == 3 and m.n_weights == 6
     with pytest.raises(OrdirlError, match="n_basis"):
         _manifest(n_basis=0)
@@ -57,7 +57,8 @@ def test_dataset_round_trip_and_checks(tmp_path):
     with pytest.raises(CampaignError, match="unique"):
         c.write_dataset(pl.concat([df, df]), m)
     assert c.read_dataset().equals(df)  # failed writes left the file alone
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["dataset.parquet", "manifest.json"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == [".lock", "dataset-1.parquet",
+                                                           "manifest.json"]
 
 
 def test_bad_manifest_file_is_a_campaign_error(tmp_path):
@@ -79,13 +80,19 @@ def test_unwritable_campaign_is_one_campaign_error(tmp_path):
     m = _manifest()
     with pytest.raises(CampaignError, match="cannot write the campaign"):
         Campaign(tmp_path / "file").write(m, _rows(m))
+    with pytest.raises(CampaignError, match="cannot write the campaign"):
+        Campaign(tmp_path / "file" / "below").write(m, _rows(m))
 
 
-def test_iteration_dirs_are_numbered_folders_in_numeric_order(tmp_path):
+def test_iteration_dirs_are_the_counted_folders_in_numeric_order(tmp_path):
     camp = Campaign(tmp_path / "c")
     assert camp.iteration_dirs() == []
     for name in ("iter_002", "iter_1000", "iter_010", "iter_01", "notes", "iter_003.tmp"):
         (camp.proposals_dir / name).mkdir(parents=True)
     (camp.proposals_dir / "iter_004").write_text("a file, not a batch")
-    assert [(k, p.name) for k, p in camp.iteration_dirs()] == [
+    assert camp.iteration_dirs() == []  # no manifest: nothing was committed
+    m = _manifest(iteration=1000)
+    assert [(k, p.name) for k, p in camp.iteration_dirs(m)] == [
         (2, "iter_002"), (10, "iter_010"), (1000, "iter_1000")]
+    # A folder above the manifest's count was never committed (an interrupted propose).
+    assert [k for k, _ in camp.iteration_dirs(m.replace(iteration=10))] == [2, 10]

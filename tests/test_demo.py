@@ -10,6 +10,7 @@ import pytest
 from typer.testing import CliRunner
 
 from ordirl_batch.cli.main import app
+from ordirl_batch.campaign import Campaign
 from ordirl_batch.demo import TABLE_FILE, DemoRunConfig, IterationRow, run_demo
 from ordirl_batch.errors import CampaignError, InputDataError
 
@@ -52,7 +53,7 @@ def test_ordirl_demo_one_iteration_end_to_end(tmp_path):
     # The executions were ingested as iteration 1 and the recording was written.
     import polars as pl
 
-    df = pl.read_parquet(camp / "dataset.parquet")
+    df = Campaign(camp).read_dataset()
     assert df.height == 25 and df.filter(pl.col("iteration") == 1).height == 5
     assert df["tier"].null_count() == 0
     assert (camp / "ordirl.rrd").is_file()

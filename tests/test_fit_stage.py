@@ -126,15 +126,16 @@ def test_altered_model_folder_is_detected(model_campaign, tmp_path):
 
     copy = tmp_path / "camp"
     shutil.copytree(model_campaign, copy)
-    meta_path = copy / "model" / "metadata.json"
+    model_dir = Campaign(copy).model_dir
+    meta_path = model_dir / "metadata.json"
     meta = json.loads(meta_path.read_text())
     meta["model_hash"] = "0" * 64
     meta_path.write_text(json.dumps(meta))
     with pytest.raises(ModelError, match="model_hash"):
         load_model(copy)
-    (copy / "model" / checkpoint.REWARD_FILE).write_bytes(b"not a torch file")
+    (model_dir / checkpoint.REWARD_FILE).write_bytes(b"not a torch file")
     with pytest.raises(ModelError, match="not readable"):
-        checkpoint.load(copy / "model")
+        checkpoint.load(model_dir)
     with pytest.raises(ModelError, match="no fitted model"):
         load_model(tmp_path / "nowhere")
 

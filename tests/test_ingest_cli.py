@@ -14,6 +14,7 @@ from mcap.reader import make_reader
 from typer.testing import CliRunner
 
 from ordirl_batch.cli.main import app
+from ordirl_batch.campaign import Campaign
 from tests.fixtures.ingest import motion, snapshot, write_labels
 
 runner = CliRunner()
@@ -171,7 +172,7 @@ def test_truncated_file_is_recovered_with_a_warning(campaign, make_episode, tmp_
     assert result.exit_code == 0, result.output
     assert result.stderr.startswith(f"warning: {cut}: truncated MCAP file, recovered ")
     assert "partial: 1" in result.stdout
-    df = pl.read_parquet(camp / "dataset.parquet")
+    df = Campaign(camp).read_dataset()
     assert df.filter(pl.col("episode_id") == "long")["partial"].to_list() == [True]
 
 

@@ -138,7 +138,9 @@ def test_iteration_folder_round_trips_through_the_reader_and_is_never_overwritte
         write_iteration(camp, manifest, 1, motions(timing.t_ns(), Y * 2), recs,
                         batch_manifest(1, recs))
     assert {p.name: p.read_bytes() for p in folder.iterdir()} == before
-    assert next_iteration(camp, manifest) == 2  # the folder counts even if the manifest lags
+    # Uncommitted (the manifest does not count it): the next writer removes it and reuses 1.
+    assert next_iteration(camp, manifest) == 1
+    assert camp.iteration_dirs() == [] and camp.recover() == [folder] and not folder.exists()
     assert next_iteration(camp, manifest.replace(iteration=4)) == 5
 
 

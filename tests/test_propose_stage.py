@@ -79,11 +79,15 @@ def test_urdf_limits_and_iteration_numbering(fresh_campaign):
     camp = Campaign(fresh_campaign)
     channels = camp.read_manifest().channels
     lim = from_urdf(ARM_URDF, channels)
-    # An iteration folder left by a crash before the manifest was bumped is skipped, not reused.
+    # A folder left by a propose killed before its commit is not counted: it is removed and the
+    # number reused, so the rerun writes what the uninterrupted run would have.
     camp.iteration_dir(1).mkdir(parents=True)
+    (camp.iteration_dir(1) / "half.mcap").write_bytes(b"\x89MCAP0\r\n")
     report = propose(fresh_campaign, ProposeConfig(urdf=ARM_URDF, **FAST))
-    assert report.iteration == 2 and report.limits_source == "urdf"
-    assert not any(camp.iteration_dir(1).iterdir())
+    assert report.iteration == 1 and report.limits_source == "urdf"
+    assert camp.read_manifest().iteration == 1 and camp.iteration_dirs() == [(1, report.directory)]
+    assert not (report.directory / "half.mcap").exists()
+    assert len(list(report.directory.glob("*.mcap"))) == FAST["n"]
     for Y in positions(report):
         assert np.all(Y >= lim.lower - 1e-12) and np.all(Y <= lim.upper + 1e-12)
     batch = json.loads((report.directory / "manifest.json").read_text())

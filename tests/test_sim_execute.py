@@ -11,6 +11,7 @@ import pytest
 from typer.testing import CliRunner
 
 from ordirl_batch.cli.main import app
+from ordirl_batch.campaign import Campaign
 from ordirl_batch.constants import PROPOSAL_METADATA
 from ordirl_batch.errors import CampaignError, McapInputError
 from ordirl_batch.ingest.config import IngestConfig
@@ -79,7 +80,7 @@ def test_execute_refuses_foreign_joints_before_running_anything(tmp_path):
 def test_simulated_demos_ingest_cleanly(sim_demos_dir, tmp_path):
     report = ingest([sim_demos_dir], sim_demos_dir / "labels.csv", tmp_path / "camp",
                     IngestConfig(workers=1, progress=False))
-    df = __import__("polars").read_parquet(tmp_path / "camp" / "dataset.parquet")
+    df = Campaign(tmp_path / "camp").read_dataset()
     assert df.height == 5 and df["tier"].null_count() == 0
     assert not df["partial"].any()
     assert report is not None

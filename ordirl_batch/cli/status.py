@@ -28,9 +28,13 @@ def status_command(campaign: CampaignDir = Path("campaign"), as_json: AsJson = F
     if as_json:
         print(json.dumps(report.to_json(), indent=2))
         return
+    model = ("fitted" if report.model_fitted else
+             "unusable (see below)" if report.model_problem else "not fitted")
     out.print(f"{report.campaign}: {report.n_episodes} episodes, {report.n_labelled} labelled, "
-              f"{report.manifest_iteration} proposal batches, "
-              f"model {'fitted' if report.model_fitted else 'not fitted'}")
+              f"{report.manifest_iteration} proposal batches, model {model}", soft_wrap=True)
+    if report.model_problem:
+        out.print(f"model: {report.model_problem} (run `ordirl fit` again)", soft_wrap=True,
+                  markup=False)
     table = Table("iteration", "episodes", *report.tiers, "unlabelled", "mean tier ± std")
     for it in report.iterations:
         table.add_row(str(it.iteration), str(it.n_episodes),

@@ -22,6 +22,7 @@ from ordirl_batch.campaign import (
     TopicLayout,
     dataset_dtypes,
     empty_dataset,
+    writes_campaign,
 )
 from ordirl_batch.constants import DEFAULT_N_BASIS, LABEL_METADATA, PROPOSAL_METADATA
 from ordirl_batch.errors import CampaignError, InputDataError, LabelError, McapInputError
@@ -211,10 +212,12 @@ def _check_options(config: IngestConfig, manifest: Manifest, camp: Campaign) -> 
                             camp.manifest_path)
 
 
+@writes_campaign("ingest", create=True)
 def ingest(paths: Sequence[str | Path], labels: str | Path | None, campaign_dir: str | Path,
            config: IngestConfig | None = None, segments: str | Path | None = None
            ) -> IngestReport:
-    """Ingest MCAP demonstrations into a campaign (see module docstring).
+    """Ingest MCAP demonstrations into a campaign (see module docstring); holds the campaign
+    lock throughout (keyword ``wait``: seconds to wait for another writer).
 
     Args:
         paths: ``.mcap`` files, rosbag2 folders, or folders holding them (searched recursively).

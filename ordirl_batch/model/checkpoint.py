@@ -9,6 +9,7 @@ setting, so a loaded model is checked against the metadata it came with.
 from __future__ import annotations
 
 import hashlib
+import io
 import json
 from pathlib import Path
 from typing import Any
@@ -17,10 +18,11 @@ import numpy as np
 import torch
 
 from ordirl_batch import atomic
+from ordirl_batch.constants import MODEL_METADATA_FILE
 from ordirl_batch.errors import ModelError
 from ordirl_batch.schemas import read_json, validate
 
-METADATA_FILE = "metadata.json"
+METADATA_FILE = MODEL_METADATA_FILE
 REWARD_FILE = "reward.pt"
 GPLVM_FILE = "gplvm.pt"
 LATENT_FILE = "latent.pt"
@@ -53,16 +55,26 @@ def state_hash(*states: Any) -> str:
     return h.hexdigest()
 
 
+def _torch_bytes(obj: Any) -> bytes:
+    buf = io.BytesIO()
+    torch.save(obj, buf)
+    return buf.getvalue()
+
+
 def save(model_dir: Path, reward: dict[str, Any], gplvm: dict[str, Any] | None,
          latent: dict[str, Any], metadata: dict[str, Any]) -> None:
-    """Write the four files into a temp folder beside ``model_dir``, then swap it in."""
-    validate(metadata, "model", Path(model_dir) / METADATA_FILE)
-    with atomic.atomic_dir(model_dir) as tmp:
-        torch.save(reward, tmp / REWARD_FILE)
-        if gplvm is not None:
-            torch.save(gplvm, tmp / GPLVM_FILE)
-        torch.save(latent, tmp / LATENT_FILE)
-        (tmp / METADATA_FILE).write_text(json.dumps(metadata, indent=2) + "\n")
+    """Write the four files into the new, empty folder ``model_dir`` (a generation folder of
+    :meth:`Campaign.commit`, which makes it the campaign's model only once it is complete)."""
+    model_dir = Path(model_dir)
+    validate(metadata, "model", model_dir / METADATA_FILE)
+    files = {REWARD_FILE: _torch_bytes(reward), LATENT_FILE: _torch_bytes(latent),
+             METADATA_FILE: (json.dumps(metadata, indent=2) + "\n").encode()}
+    if gplvm is not None:
+        files[GPLVM_FILE] = _torch_bytes(gplvm)
+    model_dir.mkdir(parents=True, exist_ok=True)
+    for name, data in files.items():
+        with atomic.writing(model_dir / name):
+            atomic.write_new(model_dir / name, data)
 
 
 def _load_pt(path: Path) -> dict[str, Any]:

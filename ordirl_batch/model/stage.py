@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from ordirl_batch.campaign import Campaign, package_versions, tier_index
+from ordirl_batch.campaign import Campaign, package_versions, tier_index, writes_campaign
 from ordirl_batch.errors import InputDataError, ModelError
 from ordirl_batch.model import checkpoint
 from ordirl_batch.model.evaluation import episode_diagnostics, kfold_scores
@@ -140,9 +140,11 @@ def _versions() -> dict[str, str]:
     return out
 
 
+@writes_campaign("fit")
 def fit_campaign(campaign_dir: str | Path, config: FitConfig) -> FitReport:
     """Fit the GPLVM on all episodes' weights and the ordinal GP on the labelled episodes'
-    latent points; save ``model/`` atomically. Nothing is written when a check fails."""
+    latent points; commit the model as a new generation (``model-<g>/``). Nothing is written
+    when a check fails. Holds the campaign lock throughout (keyword ``wait``)."""
     t_start = time.perf_counter()
     campaign = Campaign(campaign_dir)
     manifest = campaign.read_manifest()
@@ -221,8 +223,10 @@ def fit_campaign(campaign_dir: str | Path, config: FitConfig) -> FitReport:
         "files": {"reward": checkpoint.REWARD_FILE, "latent": checkpoint.LATENT_FILE,
                   **({"gplvm": checkpoint.GPLVM_FILE} if gplvm is not None else {})},
     }
-    checkpoint.save(campaign.model_dir, reward_state, gplvm_state, latent, metadata)
-    return FitReport(campaign.model_dir, model_hash, df.height, int(labelled.sum()), counts, q,
+    with campaign.commit(manifest) as commit:
+        model_dir = commit.new_model_dir()
+        checkpoint.save(model_dir, reward_state, gplvm_state, latent, metadata)
+    return FitReport(model_dir, model_hash, df.height, int(labelled.sum()), counts, q,
                      train_acc, kfold, hyper, float(reward.elbo), recon, timings, latent_info,
                      reward.rater_effects, diagnostics, choice)
 
@@ -267,8 +271,8 @@ def _latent_dim(campaign: Campaign, config: FitConfig, W: np.ndarray, y: np.ndar
 def load_model(campaign_dir: str | Path, model_dir: str | Path | None = None) -> FittedModel:
     """The model saved by :func:`fit_campaign` (predictions identical to the fitted one).
 
-    ``model_dir`` reads another copy of a saved model instead of ``campaign_dir/model`` (each
-    proposal batch keeps the model that proposed it in ``proposals/iter_XXX/model``).
+    ``model_dir`` reads another copy of a saved model instead of the campaign's current one
+    (each proposal batch keeps the model that proposed it in ``proposals/iter_XXX/model``).
     """
     folder = Campaign(campaign_dir).model_dir if model_dir is None else Path(model_dir)
     reward_state, gplvm_state, latent, metadata = checkpoint.load(folder)

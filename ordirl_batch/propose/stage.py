@@ -3,7 +3,7 @@
 Reads the campaign (manifest, dataset) and the fitted model (``load_model``), picks ``n`` latent
 points (``acquisition.batch``), decodes them to trajectories at the demos' rate and median
 duration, clips them to the joint limits, writes ``proposals/iter_XXX/`` complete or not at all,
-and only then bumps ``manifest.iteration``.
+and commits it with ``manifest.iteration`` (one :meth:`Campaign.commit`).
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ from ordirl_batch.acquisition.box import SearchBox
 from ordirl_batch.acquisition.kappa import FixedKappa, KappaRule, VariableKappa
 from ordirl_batch.acquisition.mixtures import elite_mixtures
 from ordirl_batch.acquisition.top_tier import p_top, select_top_batch
-from ordirl_batch.campaign import Campaign, tier_index
+from ordirl_batch.campaign import Campaign, tier_index, writes_campaign
 from ordirl_batch.errors import CampaignError
 from ordirl_batch.propose import limits as joint_limits
 from ordirl_batch.propose.config import UCB_MODES, ProposalSummary, ProposeConfig, ProposeReport
@@ -42,8 +42,10 @@ def _kappa_rule(config: ProposeConfig, Z_labelled: np.ndarray, box: SearchBox) -
     return VariableKappa(Z_labelled, box, config.lambda_)
 
 
+@writes_campaign("propose")
 def propose(campaign_dir: str | Path, config: ProposeConfig | None = None) -> ProposeReport:
-    """Write the next proposal batch of the campaign; see the module docstring."""
+    """Write the next proposal batch of the campaign; see the module docstring. Holds the
+    campaign lock throughout (keyword ``wait``)."""
     from ordirl_batch.model.stage import load_model  # torch only when proposing
 
     config = config or ProposeConfig()
@@ -52,19 +54,20 @@ def propose(campaign_dir: str | Path, config: ProposeConfig | None = None) -> Pr
     manifest = campaign.read_manifest()
     check_writable(campaign, manifest)
     df = campaign.read_dataset(manifest)
-    fitted = load_model(campaign.root)
+    model_dir = campaign.model_dir_of(manifest)  # the model this batch is proposed with
+    fitted = load_model(campaign.root, model_dir)
     ids = df["episode_id"].to_list()
     if list(fitted.episode_ids) != ids:
         raise CampaignError(f"the model was fitted on {len(fitted.episode_ids)} episodes, the "
                             f"dataset has {len(ids)} (or other ones): run `ordirl fit` first",
-                            campaign.model_dir)
+                            model_dir)
     Z = np.asarray(fitted.Z, dtype=np.float64)
     y = np.asarray(fitted.y)
     changed = [e for e, a, b in zip(ids, y.tolist(), tier_index(df), strict=True) if a != b]
     if changed:
         raise CampaignError(f"labels changed since the model was fitted (episodes "
                             f"{changed[:5]}{' ...' if len(changed) > 5 else ''}): run `ordirl fit` "
-                            f"first", campaign.model_dir)
+                            f"first", model_dir)
     box = SearchBox.from_points(Z, config.margin)
     limits = joint_limits.resolve(manifest.channels, df, manifest.n_basis, config.urdf,
                                   config.execution.limits)
@@ -134,10 +137,13 @@ def propose(campaign_dir: str | Path, config: ProposeConfig | None = None) -> Pr
         "channels": list(manifest.channels), "tiers": list(manifest.tiers),
         "proposals": entries,
     }
-    write_iteration(campaign, manifest, iteration, [e.motion for e in plans], records,
-                    batch_manifest, model_dir=campaign.model_dir, controllers=controllers)
-    # The folder is complete: only now does the campaign count the iteration.
-    campaign.write_manifest(campaign.read_manifest().replace(iteration=iteration))
+    # One commit: the complete folder (with a copy of the model loaded above), then the manifest
+    # that counts it. A kill before the manifest's replace leaves an uncounted folder, which
+    # readers ignore and the next writer removes.
+    with campaign.commit(manifest) as commit:
+        write_iteration(campaign, manifest, iteration, [e.motion for e in plans], records,
+                        batch_manifest, model_dir=model_dir, controllers=controllers)
+        commit.manifest = manifest.replace(iteration=iteration)
     return ProposeReport(iteration=iteration, directory=folder, mode=mode,
                          proposals=tuple(summaries), limits_source=limits.source,
                          elapsed_s=time.perf_counter() - t0,

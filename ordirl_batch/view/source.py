@@ -179,10 +179,11 @@ def load_view_data(campaign_dir: str | Path) -> ViewData:
     manifest = campaign.read_manifest()
     episodes = _episodes(campaign, manifest)
     model, rows, notes = None, None, []
-    if campaign.model_dir.is_dir():
+    model_dir = campaign.model_dir_of(manifest)  # one snapshot: what this manifest names
+    if model_dir.is_dir():
         from ordirl_batch.model.stage import load_model  # a saved model is optional
 
-        model = load_model(campaign.root)
+        model = load_model(campaign.root, model_dir)
         position = {e: i for i, e in enumerate(episodes.ids)}
         unknown = [e for e in model.episode_ids if e not in position]
         if unknown:
@@ -196,7 +197,7 @@ def load_view_data(campaign_dir: str | Path) -> ViewData:
             if late:
                 notes.append(f"{late} episode(s) ingested after the last fit are not in the "
                              f"latent space (run `ordirl fit`)")
-    batches = [read_batch(folder) for _, folder in campaign.iteration_dirs()
+    batches = [read_batch(folder) for _, folder in campaign.iteration_dirs(manifest)
                if (folder / MANIFEST_FILE).is_file()]
     return ViewData(campaign.root, manifest, episodes, model, tuple(batches), rows,
                     tuple(notes))
