@@ -444,16 +444,16 @@ class Campaign:
             c = Commit(self, generation, manifest or base)
             try:
                 yield c
+                if c.manifest is None:
+                    raise CampaignError("nothing to commit: no manifest", self.manifest_path)
+                files = dict(base_files)
+                files.update(c.files)
+                new = c.manifest.replace(generation=generation, files=files)
+                with _writing(self.manifest_path):
+                    atomic.write_json(self.manifest_path, new.to_json())  # the commit point
             except BaseException:
                 c.discard()
                 raise
-            if c.manifest is None:
-                raise CampaignError("nothing to commit: no manifest", self.manifest_path)
-            files = dict(base_files)
-            files.update(c.files)
-            new = c.manifest.replace(generation=generation, files=files)
-            with _writing(self.manifest_path):
-                atomic.write_json(self.manifest_path, new.to_json())  # the commit point
             c.manifest = new
             with contextlib.suppress(OSError):  # garbage only: the next commit tries again
                 self._collect(keep=set(files.values()) | set(base_files.values()))
@@ -491,9 +491,6 @@ class Campaign:
     def write(self, manifest: Manifest, df: pl.DataFrame) -> None:
         """Commit manifest and dataset together (one generation)."""
         check_dataset(df, manifest, self.dataset_path_of(None))
-        if not self.root.is_dir():
-            with _writing(self.root):
-                self.root.mkdir(parents=True, exist_ok=True)
         with self.commit(manifest) as c:
             c.manifest = manifest
             c.write_dataset(df)

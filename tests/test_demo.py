@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from ordirl_batch.cli.main import app
 from ordirl_batch.campaign import Campaign
+from ordirl_batch.cli.main import app
 from ordirl_batch.demo import TABLE_FILE, DemoRunConfig, IterationRow, run_demo
 from ordirl_batch.errors import CampaignError, InputDataError
 

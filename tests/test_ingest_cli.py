@@ -13,8 +13,8 @@ import pytest
 from mcap.reader import make_reader
 from typer.testing import CliRunner
 
-from ordirl_batch.cli.main import app
 from ordirl_batch.campaign import Campaign
+from ordirl_batch.cli.main import app
 from tests.fixtures.ingest import motion, snapshot, write_labels
 
 runner = CliRunner()

@@ -72,3 +72,15 @@ def test_excel_bom_header(tmp_path):
     p = tmp_path / "l.csv"
     p.write_bytes("\ufeffepisode_id,tier\r\na,1\r\n".encode())
     assert read_labels(p)["a"].tier == "1"
+
+
+def test_blank_lines_and_all_empty_rows_are_skipped_with_true_line_numbers(tmp_path):
+    p = tmp_path / "l.csv"
+    # A blank line, a whitespace-only line and a spreadsheet's trailing ",,," rows.
+    p.write_text("episode_id,tier,rater,note\na,good,,\n\n  \nb,bad,ann,\n,,,\n , ,,\n")
+    got = read_labels(p)
+    assert list(got) == ["a", "b"]
+    assert got["b"] == Label("b", "bad", "ann", None, f"{p}:line 5")
+    p.write_text("episode_id,tier,rater,note\na,good,,\n,bad,,\n")  # a tier without an id
+    with pytest.raises(LabelError, match="line 3: empty episode_id"):
+        read_labels(p)

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from ordirl_batch.cli.main import app
 from ordirl_batch.campaign import Campaign
+from ordirl_batch.cli.main import app
 from ordirl_batch.constants import PROPOSAL_METADATA
 from ordirl_batch.errors import CampaignError, McapInputError
 from ordirl_batch.ingest.config import IngestConfig

@@ -118,6 +118,8 @@ def test_failed_view_leaves_no_file_and_keeps_the_old_one(ingested_campaign, cop
     campaign = copy_campaign(ingested_campaign)
     path = write_recording(campaign)
     before = path.read_bytes()
+    names = sorted(p.name for p in campaign.iterdir())
+    assert "ordirl.rrd" in names
 
     def boom(*a, **k):
         raise RuntimeError("disk full")
@@ -126,8 +128,7 @@ def test_failed_view_leaves_no_file_and_keeps_the_old_one(ingested_campaign, cop
     with pytest.raises(RuntimeError):
         write_recording(campaign)
     assert path.read_bytes() == before
-    assert sorted(p.name for p in campaign.iterdir()) == ["dataset.parquet", "manifest.json",
-                                                          "ordirl.rrd"]
+    assert sorted(p.name for p in campaign.iterdir()) == names  # no temp file left
     fresh = campaign.parent / "fresh.rrd"
     with pytest.raises(RuntimeError):
         write_recording(campaign, fresh)

@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from ordirl_batch.cli.common import handles_errors, out
+from ordirl_batch.cli.common import WAIT_DEFAULT, Wait, handles_errors, out
 
 CampaignDir = Annotated[Path, typer.Option("--campaign", help="Campaign directory.")]
 LatentDim = Annotated[str, typer.Option(
@@ -65,14 +65,15 @@ def _sigma(value: str) -> float | None:
 def fit_command(campaign: CampaignDir = Path("campaign"), latent_dim: LatentDim = "auto",
                 seed: Seed = 0, restarts: Restarts = 2, folds: Folds = 5,
                 kernel: Kernel = "matern32", sigma: Sigma = "learn",
-                paper_faithful: Paper = False, refit_latent: RefitLatent = False) -> None:
+                paper_faithful: Paper = False, refit_latent: RefitLatent = False,
+                wait: Wait = WAIT_DEFAULT) -> None:
     """Fit the latent space and the reward model; save CAMPAIGN/model/ and print a report."""
     from ordirl_batch.model.stage import FitConfig, fit_campaign
 
     config = FitConfig(latent_dim=_latent_dim(latent_dim), seed=seed, n_restarts=restarts,
                        k_folds=folds, kernel=kernel, sigma=_sigma(sigma),
                        paper_faithful=paper_faithful, refit_latent=refit_latent)
-    r = fit_campaign(campaign, config)
+    r = fit_campaign(campaign, config, wait=wait)
     counts = ", ".join(f"{name}: {n}" for name, n in r.counts.items())
     out.print(f"fitted {r.n_labelled} labelled of {r.n_episodes} episodes ({counts})")
     ch = r.latent_dim_choice

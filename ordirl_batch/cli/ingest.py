@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from ordirl_batch.cli.common import handles_errors, out, warn
+from ordirl_batch.cli.common import WAIT_DEFAULT, Wait, handles_errors, out, warn
 from ordirl_batch.ingest import IngestConfig, IngestReport, ingest
 from ordirl_batch.io.mcap_chunks import DEFAULT_MAX_CHUNK_BYTES
 
@@ -57,6 +57,7 @@ def ingest_command(
     max_chunk_mb: Annotated[float, typer.Option(
         "--max-chunk-mb", help="largest MCAP chunk accepted, uncompressed, MiB (bounds "
                                "memory).")] = DEFAULT_MAX_CHUNK_BYTES / 2**20,
+    wait: Wait = WAIT_DEFAULT,
 ) -> None:
     """Read demonstrations and their tier labels into the campaign (re-running changes nothing)."""
     config = IngestConfig(
@@ -64,7 +65,7 @@ def ingest_command(
         topics=tuple(topic) if topic else None, joints=_names(joints), allow_still=allow_still,
         workers=workers, progress=progress, engine=engine, ray_address=ray_address,
         max_chunk_mb=max_chunk_mb)
-    report = ingest(logs, labels, campaign, config, segments=episodes)
+    report = ingest(logs, labels, campaign, config, segments=episodes, wait=wait)
     for w in report.warnings:
         warn(w)
     _print_report(report)

@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from ordirl_batch.cli.common import handles_errors, out
+from ordirl_batch.cli.common import WAIT_DEFAULT, Wait, handles_errors, out
 
 CampaignDir = Annotated[Path, typer.Option("--campaign", help="Campaign directory.")]
 Mode = Annotated[str, typer.Option(
@@ -57,7 +57,8 @@ def propose_command(campaign: CampaignDir = Path("campaign"), mode: Mode = MODE_
                     max_acceleration: MaxAcceleration = None,
                     position_limit: PositionLimit = None,
                     demo_margin: DemoMargin = DEMO_MARGIN_HELP_DEFAULT,
-                    start_tolerance: StartTolerance = START_TOLERANCE_HELP_DEFAULT) -> None:
+                    start_tolerance: StartTolerance = START_TOLERANCE_HELP_DEFAULT,
+                    wait: Wait = WAIT_DEFAULT) -> None:
     """Choose --n latent points by UCB, decode them to trajectories and write them as MCAP.
 
     Each proposal is a JointState bag, a JointTrajectory for joint_trajectory_controller and a
@@ -86,7 +87,7 @@ def propose_command(campaign: CampaignDir = Path("campaign"), mode: Mode = MODE_
     config = ProposeConfig(mode=mode, kappa=kappa,
                            lambda_=DEFAULT_LAMBDA if lambda_ is None else lambda_, n=n,
                            seed=seed, urdf=urdf, execution=execution)
-    report = propose(campaign, config)
+    report = propose(campaign, config, wait=wait)
     out.print(f"iteration {report.iteration} ({report.mode}): {len(report.proposals)} proposals "
               f"in {report.directory} ({report.elapsed_s:.1f} s)", soft_wrap=True)
     for p in report.proposals:

@@ -44,12 +44,21 @@ def moving_span(
 
     Still means a speed below ``max(abs_threshold, rel_threshold * peak speed)``. Returns None
     when nothing moves (peak speed 0 or below ``abs_threshold``).
+
+    Raises:
+        InputDataError: the speed is not finite (positions so large that their differences
+            overflow float64, e.g. near 1e300, or not finite at all).
     """
     t = np.asarray(t, dtype=np.float64)
     Y = np.asarray(Y, dtype=np.float64)
     if t.shape[0] < 2:
         return None
-    v = speed(t, Y, smoothing)
+    with np.errstate(over="ignore", invalid="ignore"):
+        v = speed(t, Y, smoothing)
+    if not np.all(np.isfinite(v)):
+        big = float(np.nanmax(np.abs(Y))) if np.isfinite(Y).any() else float("nan")
+        raise InputDataError(f"positions out of range: their speed overflows float64 (largest "
+                             f"|position| {big:.3g}); not a recording of a motion")
     peak = float(v.max())
     threshold = max(abs_threshold, rel_threshold * peak)
     if peak <= 0.0 or peak <= abs_threshold:

@@ -207,7 +207,10 @@ def process_task(task: EpisodeTask, spec: EpisodeSpec) -> EpisodeData:
             raise InputDataError(f"{still}; not a demonstration (--allow-still keeps it)"
                                  + (f" ({what})" if what else ""), path)
         warnings.append(f"{still}; kept (--allow-still)")
-    span = moving_span(t, Y, rel_threshold=spec.rel_threshold)
+    try:
+        span = moving_span(t, Y, rel_threshold=spec.rel_threshold)
+    except InputDataError as e:  # name the file
+        raise InputDataError(str(e), path) from None
     if span is None and not spec.allow_still:
         raise InputDataError(f"demo too short to fit: no motion on {raw.topic!r} "
                              f"({t.shape[0]} samples, all still)", path)

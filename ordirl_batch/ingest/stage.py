@@ -49,6 +49,7 @@ from ordirl_batch.io.labels import (
 from ordirl_batch.promp import DEFAULT_N_PHASE
 
 DEFAULT_N_TIERS = 3
+MAX_ITERATION = 10**9  # far beyond any campaign; well inside the dataset's Int64 column
 
 
 def episode_tasks(sources: Sequence[Source], segments: str | Path | None,
@@ -120,9 +121,9 @@ def _iteration(ep: EpisodeData) -> int:
     except ValueError:
         raise McapInputError(f"{PROPOSAL_METADATA} record: field iteration is "
                              f"{record['iteration']!r}, not an integer", ep.source) from None
-    if value < 0:
-        raise McapInputError(f"{PROPOSAL_METADATA} record: field iteration is {value} < 0",
-                             ep.source)
+    if not 0 <= value <= MAX_ITERATION:
+        raise McapInputError(f"{PROPOSAL_METADATA} record: field iteration is {value}, outside "
+                             f"0..{MAX_ITERATION}", ep.source)
     return value
 
 

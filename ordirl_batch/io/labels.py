@@ -42,6 +42,7 @@ def _clean(value: object) -> str | None:
 def read_labels(path: str | Path) -> dict[str, Label]:
     """Read a labels table into ``episode_id -> Label`` (in table order).
 
+    Rows with every cell empty (blank lines, a spreadsheet's trailing ``,,,``) are skipped.
     Raises :class:`LabelError` for an unreadable file, missing columns, empty or repeated ids.
     Tier names are checked later, against the campaign's tiers (:func:`check_tiers`).
     """
@@ -69,6 +70,8 @@ def read_labels(path: str | Path) -> dict[str, Label]:
     for i, row in enumerate(df.iter_rows(named=True)):
         line = i + 2 if path.suffix.lower() != ".parquet" else i  # csv: header is line 1
         where = f"line {line}" if path.suffix.lower() != ".parquet" else f"row {i}"
+        if all(_clean(v) is None for v in row.values()):
+            continue  # a blank line, or an all-empty row such as a spreadsheet's trailing ",,,"
         eid = _clean(row["episode_id"])
         if eid is None:
             raise LabelError(f"{where}: empty episode_id", path)

@@ -276,9 +276,16 @@ def load_model(campaign_dir: str | Path, model_dir: str | Path | None = None) ->
     """
     folder = Campaign(campaign_dir).model_dir if model_dir is None else Path(model_dir)
     reward_state, gplvm_state, latent, metadata = checkpoint.load(folder)
-    reward = OrdinalGP.from_state_dict(reward_state)
-    gplvm = None if gplvm_state is None else GPLVM.from_state_dict(gplvm_state)
-    return FittedModel(episode_ids=list(latent["episode_ids"]), Z=latent["Z"].numpy().copy(),
-                       y=latent["y"].numpy().copy(), reward=reward,
-                       latent_dim=int(metadata["latent_dim"]), model_hash=metadata["model_hash"],
-                       metadata=metadata, gplvm=gplvm)
+    # The hash proves the files belong together, not that they hold what we wrote (a crafted
+    # folder can recompute it): a missing key or a wrong type is one ModelError, not a traceback.
+    try:
+        reward = OrdinalGP.from_state_dict(reward_state)
+        gplvm = None if gplvm_state is None else GPLVM.from_state_dict(gplvm_state)
+        return FittedModel(episode_ids=list(latent["episode_ids"]),
+                           Z=latent["Z"].numpy().copy(), y=latent["y"].numpy().copy(),
+                           reward=reward, latent_dim=int(metadata["latent_dim"]),
+                           model_hash=metadata["model_hash"], metadata=metadata, gplvm=gplvm)
+    except (KeyError, TypeError, ValueError, AttributeError, IndexError, RuntimeError) as e:
+        what = f"key {e}" if isinstance(e, KeyError) else f"{type(e).__name__}: {e}"
+        raise ModelError(f"model files do not hold a usable model ({what})".splitlines()[0],
+                         folder) from None
