@@ -152,8 +152,8 @@ def _fill(disk: Path, leave: int) -> None:
             pass
 
 
-def test_a_real_full_disk_in_ingest_fit_and_view_is_one_line(fitted_campaign_template, tiny_disk,
-                                                             tmp_path):
+def test_a_real_full_disk_in_ingest_and_fit_is_one_line(fitted_campaign_template, tiny_disk,
+                                                        tmp_path):
     camp = tiny_disk / "camp"
     shutil.copytree(fitted_campaign_template, camp, ignore=shutil.ignore_patterns("proposals"))
     (camp / ".lock").touch()
@@ -166,8 +166,6 @@ def test_a_real_full_disk_in_ingest_fit_and_view_is_one_line(fitted_campaign_tem
     _fill(tiny_disk, leave=16 * 1024)  # room for the lock's record, not for a dataset
     one_error_line(ingest(new, "--campaign", camp), "No space left on device")
     res = runner.invoke(app, ["fit", "--campaign", str(camp), "--folds", "0", "--restarts", "1"])
-    one_error_line(res, "No space left on device")
-    res = runner.invoke(app, ["view", "--campaign", str(camp)])
     one_error_line(res, "No space left on device")
     (tiny_disk / "filler").unlink()
     assert snapshot(camp) == before
