@@ -60,8 +60,14 @@ def _search(root: Path) -> list[Source]:
         if folder != root and (folder / MANIFEST_FILE).is_file():
             dirs[:] = []  # a campaign or a proposal batch, not recordings
             continue
-        found += [_loose(folder / f) for f in sorted(files)
-                  if f.endswith(".mcap") and (folder / f).is_file()]
+        for f in sorted(files):
+            path = folder / f
+            if path.suffix.lower() != ".mcap":  # .mcap, .MCAP, .Mcap ...
+                continue
+            if path.is_symlink() and not path.exists():
+                raise McapInputError(f"broken symbolic link (to {os.readlink(path)})", path)
+            if path.is_file():
+                found.append(_loose(path))
     return found
 
 
@@ -82,6 +88,8 @@ def discover_sources(paths: Iterable[str | Path]) -> list[Source]:
             found += inside
         elif p.is_file():
             found.append(_bag(p.parent) if p.name == METADATA_FILE else _loose(p))
+        elif p.is_symlink():
+            raise McapInputError(f"broken symbolic link (to {os.readlink(p)})", p)
         else:
             raise McapInputError("no such file or folder", p)
     by_id: dict[str, Source] = {}
