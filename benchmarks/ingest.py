@@ -55,6 +55,7 @@ from mcap_ros2.decoder import DecoderFactory  # noqa: E402
 from typer.testing import CliRunner  # noqa: E402
 
 from ordirl_batch import promp  # noqa: E402
+from ordirl_batch.campaign import Campaign  # noqa: E402
 from ordirl_batch.cli.main import app  # noqa: E402
 from ordirl_batch.io.mcap_writer import write_episode  # noqa: E402
 
@@ -285,9 +286,8 @@ def cpu_breakdown(files: list[Path]) -> dict[str, float]:
 
 
 def same_results(a: Path, b: Path) -> bool:
-    import polars as pl
 
-    return (pl.read_parquet(a / "dataset.parquet").equals(pl.read_parquet(b / "dataset.parquet"))
+    return (Campaign(a).read_dataset().equals(Campaign(b).read_dataset())
             and json.loads((a / "manifest.json").read_text())
             == json.loads((b / "manifest.json").read_text()))
 

@@ -10,11 +10,11 @@ import re
 from pathlib import Path
 
 import numpy as np
-import polars as pl
 import pytest
 from typer.testing import CliRunner
 
 from ordirl_batch import promp
+from ordirl_batch.campaign import Campaign
 from ordirl_batch.cli.main import app
 from ordirl_batch.ingest.checks import REL_RMSE_WARN, basis_needed, relative_error
 from tests.fixtures.ingest import motion, snapshot, write_labels
@@ -66,7 +66,7 @@ def test_bimanual_bags_are_one_episode_each_with_the_channel_layout(make_bag, tm
     assert layout[0]["names"] == list(ARM)
     assert layout[0]["channels"] == [f"{LEFT}/{j}" for j in ARM]
     assert manifest["channels"] == layout[0]["channels"] + layout[1]["channels"]
-    df = pl.read_parquet(camp / "dataset.parquet")
+    df = Campaign(camp).read_dataset()
     assert df["episode_id"].to_list() == [f"rosbag2_2026_12_15-10_0{i}_00" for i in range(4)]
     assert df["weights"].dtype.size == 6 * 12
     assert df["source"][0].endswith("day0/rosbag2_2026_12_15-10_00_00")
@@ -83,7 +83,7 @@ def test_bimanual_bags_are_one_episode_each_with_the_channel_layout(make_bag, tm
     extra = bimanual(make_bag, "extra", 20, folder=tmp_path / "more2")
     result = run(extra, "--campaign", camp)
     assert result.exit_code == 0, result.output
-    assert pl.read_parquet(camp / "dataset.parquet").height == 5
+    assert Campaign(camp).read_dataset().height == 5
 
 
 def test_unnamed_joints_warned_named_by_joints_and_kept_by_the_campaign(make_bag, tmp_path):
@@ -125,7 +125,7 @@ def test_zero_header_stamps_are_read_on_log_time_and_reported(make_bag, tmp_path
     assert result.exit_code == 0, result.output
     assert ("clock: /joint_states: header stamps are zero; times are log times "
             "(2 episodes: z0, z1)") in result.stdout
-    df = pl.read_parquet(tmp_path / "c" / "dataset.parquet")
+    df = Campaign(tmp_path / "c").read_dataset()
     assert df["rate_hz"].to_list() == pytest.approx([100.0, 100.0])
 
 
@@ -162,7 +162,7 @@ def test_segments_table_cuts_a_long_session_into_labelled_episodes(make_bag, tmp
     assert result.exit_code == 0, result.output
     assert "1 recording(s) cut into 3 episode(s): 3 new" in result.stdout
     assert "misses the motion" not in result.stderr
-    df = pl.read_parquet(camp / "dataset.parquet")
+    df = Campaign(camp).read_dataset()
     assert df["episode_id"].to_list() == ["pick_1", "pick_2", "pick_3"]
     assert df["tier"].to_list() == ["good", "bad", None] and df["rater"][0] == "ana"
     assert df["source"][1] == f"{bag.resolve()}#t=3,5.995"
@@ -271,7 +271,7 @@ def test_a_recording_that_barely_moves_is_refused_unless_allowed(make_bag, make_
     assert result.exit_code == 0, result.output
     assert "barely moves" in result.stderr and "kept (--allow-still)" in result.stderr
     assert "misses the motion" not in result.stderr  # noise is not judged as a fit
-    assert "idle" in pl.read_parquet(camp / "dataset.parquet")["episode_id"].to_list()
+    assert "idle" in Campaign(camp).read_dataset()["episode_id"].to_list()
 
 
 def test_a_sampling_rate_far_from_the_others_is_a_warning(make_logs, make_episode, tmp_path):

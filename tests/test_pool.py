@@ -14,10 +14,10 @@ import time
 from pathlib import Path
 
 import numpy as np
-import polars as pl
 import psutil
 import pytest
 
+from ordirl_batch.campaign import Campaign
 from ordirl_batch.errors import InputDataError, McapInputError
 from ordirl_batch.ingest import IngestConfig, ingest
 from ordirl_batch.ingest.pool import map_files
@@ -123,7 +123,7 @@ def test_ray_engine_equals_local(make_logs, tmp_path, local_ray):
     local, remote = tmp_path / "local", tmp_path / "ray"
     ingest([logs], labels, local, IngestConfig(workers=2, progress=False))
     ingest([logs], labels, remote, IngestConfig(engine="ray", progress=False))
-    a, b = pl.read_parquet(local / "dataset.parquet"), pl.read_parquet(remote / "dataset.parquet")
+    a, b = Campaign(local).read_dataset(), Campaign(remote).read_dataset()
     assert a.height == 12 and a.equals(b)  # frame-equal, same row order
     assert json.loads((local / "manifest.json").read_text()) == \
         json.loads((remote / "manifest.json").read_text())
