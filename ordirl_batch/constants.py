@@ -43,3 +43,4 @@ DEFAULT_LATENT_DIM = 3  # Sec. IV-C
 DEFAULT_BATCH_SIZE = 5  # Sec. IV-C: batches of 5
 EXPLOIT_KAPPA = 2.0  # Sec. III-A
 KAPPA_CAP = 10.0  # Eq. (8)
+DEFAULT_LAMBDA = 0.1  # Eq. (8): interval width, share of the search box span (--lambda)

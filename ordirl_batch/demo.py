@@ -27,6 +27,7 @@ from ordirl_batch.errors import CampaignError, InputDataError
 from ordirl_batch.sim.fold_task import FoldTask
 from ordirl_batch.sim.rollout import LABELS_FILE, TRUTH_FILE
 from ordirl_batch.sim.teacher import Teacher
+from ordirl_batch.status import table_ii
 
 # The shipped sample logs: package data in a wheel (ordirl_batch/sample_logs), the repo's
 # sample_logs/ in a checkout or an editable install.
@@ -125,8 +126,9 @@ class IterationRow:
     def of(cls, iteration: int, tiers: np.ndarray, rewards: np.ndarray,
            n_tiers: int) -> IterationRow:
         t, r = np.asarray(tiers, dtype=np.float64), np.asarray(rewards, dtype=np.float64)
-        return cls(iteration, int(t.size), float(t.mean()), float(t.std()), float(r.mean()),
-                   float(r.std()), int(np.sum(t == n_tiers - 1)))
+        mean, std = table_ii(t)  # Table II's rule, shared with `ordirl status` and the view
+        return cls(iteration, int(t.size), mean, std, float(r.mean()), float(r.std()),
+                   int(np.sum(t == n_tiers - 1)))
 
 
 @dataclass(frozen=True)

@@ -60,10 +60,25 @@ class StatusReport:
 
 
 def table_ii(tiers: np.ndarray) -> tuple[float | None, float | None]:
-    """Mean and population std of tier indices ``(n,)``; ``(None, None)`` when empty."""
+    """Table II's cell: mean and population std (ddof = 0) of tier indices ``(n,)``;
+    ``(None, None)`` when empty. The one place this rule lives (``status``, ``demo`` and the
+    view's diagnostics use it)."""
+    tiers = np.asarray(tiers, dtype=np.float64)
     if tiers.size == 0:
         return None, None
     return float(np.mean(tiers)), float(np.std(tiers))
+
+
+def labelled_by_iteration(tier: np.ndarray, iteration: np.ndarray) -> dict[int, np.ndarray]:
+    """Iteration -> tier indices of its labelled episodes (``tier >= 0``), for every iteration
+    present (empty where none is labelled), in iteration order.
+
+    Args:
+        tier: ``(N,)`` tier index per episode, -1 when unlabelled.
+        iteration: ``(N,)`` iteration per episode (0: the demonstrations).
+    """
+    tier, iteration = np.asarray(tier, dtype=np.int64), np.asarray(iteration, dtype=np.int64)
+    return {int(k): tier[(iteration == k) & (tier >= 0)] for k in np.unique(iteration)}
 
 
 def _model_state(folder: Path) -> tuple[bool, str | None]:
@@ -94,11 +109,10 @@ def campaign_status(campaign_dir: str | Path) -> StatusReport:
         return {name: int(np.sum(idx[mask] == k)) for k, name in enumerate(names)}
 
     iterations = []
-    for it in sorted(set(its.tolist())):
+    for it, labelled in labelled_by_iteration(idx, its).items():
         mask = its == it
-        labelled = idx[mask & (idx >= 0)]
-        mean, std = table_ii(labelled.astype(np.float64))
-        iterations.append(IterationStatus(int(it), int(mask.sum()), int(labelled.size),
+        mean, std = table_ii(labelled)
+        iterations.append(IterationStatus(it, int(mask.sum()), int(labelled.size),
                                           counts(mask), mean, std))
     batches = []
     ids = df["episode_id"].to_list()

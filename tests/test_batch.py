@@ -36,9 +36,16 @@ def test_batch_is_distinct_inside_the_box_and_of_the_asked_size(projectile_model
         d = np.linalg.norm(U[:, None] - U[None], axis=2) + np.eye(5)
         assert d.min() >= OPTS.min_separation - 1e-12
         assert [p.index for p in b.picks] == list(range(5))
-        for p in b.picks:
-            assert p.ucb == pytest.approx(p.mu + p.kappa * p.sigma)
-            assert 0 <= p.believed_tier < 3
+        # The first pick is scored by the fitted model itself (no pending point yet): its
+        # numbers are the model's prediction at z, computed here independently.
+        first = b.picks[0]
+        mean, var = m.gp.predict(first.z[None])
+        assert (first.mu, first.sigma) == pytest.approx((mean[0], np.sqrt(var[0])), abs=1e-9)
+        assert first.believed_tier == int(np.argmax(m.gp.predict_proba(first.z[None])[0]))
+        assert first.ucb == pytest.approx(mean[0] + first.kappa * np.sqrt(var[0]), abs=1e-9)
+    exploit, explore = batches
+    rule = VariableKappa(m.X, m.box, 0.2)  # Eq. (8) before any pending point
+    assert explore.picks[0].kappa == pytest.approx(float(rule(explore.picks[0].z[None])[0]))
 
 
 def test_explore_and_exploit_differ_and_explore_spreads_more(projectile_model, batches):

@@ -35,11 +35,11 @@ def test_round_trip_known_trajectory(make_episode, tmp_path):
     assert row["rate_hz"] == pytest.approx(250.0)
     W = np.asarray(row["weights"])
     Y_hat = promp.trajectory(W, B, d, n_steps=T)[0]  # weights -> trajectory at the demo's rate
-    Y_lin = Y.copy()
-    Y_lin[:, 0] -= np.linspace(0.0, 2.0, T)
-    W_lin = promp.fit_weights(Y_lin, B)[0] + promp.fit_weights(Y - Y_lin, B)[0]
     assert np.sqrt(np.mean((Y_hat - Y) ** 2)) < 0.02 * np.ptp(Y)
-    np.testing.assert_allclose(W, W_lin, atol=0.05)
+    # Channels 1.. are W_true's trajectories exactly: their weights (dof-major blocks) are
+    # W_true's; channel 0 carries the ramp on top.
+    np.testing.assert_allclose(W[B:], W_true[0, B:], atol=0.05)
+    assert not np.allclose(W[:B], W_true[0, :B], atol=0.05)
     assert row["recon_rmse"] < 0.02 * np.ptp(Y)
     np.testing.assert_allclose(row["pos_min"], Y.min(axis=0))
     np.testing.assert_allclose(row["pos_max"], Y.max(axis=0))

@@ -22,11 +22,13 @@ def test_predictions_have_the_documented_shapes(fitted_gp):
     assert p.shape == (7, 3)
     np.testing.assert_allclose(p.sum(1), 1.0, atol=1e-12)
     et = gp.expected_tier(Xs)
-    assert et.shape == (7,) and np.all((et >= 0) & (et <= 2))
+    assert et.shape == (7,)
+    np.testing.assert_allclose(et, p @ np.arange(3.0), atol=1e-12)  # E[tier] = sum_k k p_k
     # The training tiers are recovered (smooth tertiles of a smooth function).
     assert np.mean(gp.predict_proba(X).argmax(1) == y) >= 0.8
     lp = gp.log_predictive(X, y)
-    assert lp.shape == (25,) and np.all(lp <= 0)
+    assert lp.shape == (25,)
+    np.testing.assert_allclose(lp, np.log(gp.predict_proba(X)[np.arange(25), y]), atol=1e-9)
 
 
 def test_hyperparameters_are_plain_and_initialised_at_a_tenth_of_the_span(tier_data):
@@ -69,8 +71,9 @@ def test_condition_on_adds_points_and_keeps_hyperparameters(fitted_gp):
     assert new is not gp and new.hyperparameters == gp.hyperparameters
     np.testing.assert_array_equal(gp.predict(X)[0], before)  # the original is untouched
     mean1, var1 = new.predict(Xn)
-    assert mean1[0] > mean0[0] or mean0[0] > 1.5  # pulled towards tier 2
-    assert mean1[1] < mean0[1] or mean0[1] < 0.5  # pulled towards tier 0
+    assert mean1[0] > mean0[0] and mean1[1] < mean0[1]  # pulled towards tiers 2 and 0
+    p0, p1 = gp.predict_proba(Xn), new.predict_proba(Xn)
+    assert p1[0, 2] > p0[0, 2] and p1[1, 0] > p0[1, 0]
     # The kriging believer equals a from-scratch fit with the same fixed hyperparameters.
     scratch = OrdinalGP(3, hyperparameters=gp.hyperparameters, n_restarts=1, max_iter=600)
     scratch.fit(np.vstack([X, Xn]), np.concatenate([y, [2, 0]]))
@@ -214,3 +217,22 @@ def test_variational_optimum_matches_an_independent_numpy_solve(tier_data):
     np.testing.assert_allclose(mean, mu_ref, atol=2e-4)
     np.testing.assert_allclose(var, var_ref, rtol=2e-3, atol=1e-5)
     assert gp.elbo == pytest.approx(-res.fun, abs=1e-5)
+
+
+def test_the_fit_depends_on_neither_torch_default_dtype_nor_thread_count(tier_data):
+    import torch
+
+    X, y = tier_data(15, 2, seed=3)
+    ref = OrdinalGP(3, seed=0, n_restarts=1, max_iter=40).fit(X, y)
+    dtype, threads = torch.get_default_dtype(), torch.get_num_threads()
+    try:
+        torch.set_default_dtype(torch.float32)
+        torch.set_num_threads(2)
+        got = OrdinalGP(3, seed=0, n_restarts=1, max_iter=40).fit(X, y)
+        assert torch.get_num_threads() == 2  # the fit put back what it changed
+        assert torch.get_default_dtype() == torch.float32
+    finally:
+        torch.set_default_dtype(dtype)
+        torch.set_num_threads(threads)
+    np.testing.assert_allclose(got.predict(X)[0], ref.predict(X)[0], atol=1e-10)
+    np.testing.assert_allclose(got.predict_proba(X), ref.predict_proba(X), atol=1e-10)

@@ -33,9 +33,6 @@ def digest(folder):
 @pytest.fixture(scope="module")
 def loop(tmp_path_factory, sample_logs_dir):
     """Run the loop once; return what each step left behind."""
-    import torch
-
-    torch.set_num_threads(1)
     work = tmp_path_factory.mktemp("loop")
     root = work / "camp"
     camp = Campaign(root)
@@ -155,11 +152,12 @@ def test_cli_and_demo_default_mode_is_the_proposes_default():
     assert DemoRunConfig.__dataclass_fields__["mode"].default == DEFAULT_MODE
 
 
-def test_help_states_the_lambda_default():
-    from ordirl_batch.cli.propose import LAMBDA_HELP_DEFAULT
+def test_help_states_the_lambda_default_from_its_one_place():
+    import ordirl_batch.cli.propose as cli_propose
 
-    assert LAMBDA_HELP_DEFAULT == DEFAULT_LAMBDA
+    assert not hasattr(cli_propose, "LAMBDA_HELP_DEFAULT")  # no copy of the constant
     res = run("propose", "--help")
+    assert f"default {DEFAULT_LAMBDA})" in " ".join(res.stdout.split())
     assert "--lambda" in res.stdout and "--kappa" in res.stdout
 
 

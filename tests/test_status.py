@@ -92,3 +92,19 @@ def test_status_shows_the_models_mislabel_flags(sample_campaign):
     res = CliRunner().invoke(app, ["status", "--campaign", str(camp)])
     assert res.exit_code == 0 and f"likely mislabels ({len(expected)}" in res.output
     assert meta["diagnostics"][3]["episode_id"] in res.output
+
+
+def test_status_demo_and_view_share_table_ii(campaign_with_iterations):
+    from ordirl_batch.demo import IterationRow
+    from ordirl_batch.view.diagnostics import mean_tier_per_iteration
+
+    camp, df = campaign_with_iterations
+    rep = campaign_status(camp.root)
+    tier = np.asarray(df["tier"].to_physical().fill_null(-1).to_list())
+    it = np.asarray(df["iteration"].to_list())
+    view = mean_tier_per_iteration(tier, it)
+    for s in rep.iterations:
+        labelled = tier[(it == s.iteration) & (tier >= 0)]
+        row = IterationRow.of(s.iteration, labelled, np.zeros(labelled.size), 3)
+        assert (row.mean_tier, row.std_tier) == (s.mean_tier, s.std_tier)
+        assert view[s.iteration] == s.mean_tier

@@ -50,7 +50,9 @@ def test_maximiser_reaches_the_grid_maximum_and_stays_in_the_box(projectile_mode
                          options=UcbOptions(n_candidates=64, n_starts=4))
     assert m.box.contains(point.z[None]).all()
     assert point.ucb >= best_grid - 1e-6
-    assert point.ucb == pytest.approx(point.mu + 2.0 * point.sigma)
+    mean, var = m.gp.predict(point.z[None])  # the model's own numbers, not the point's
+    assert (point.mu, point.sigma) == pytest.approx((mean[0], np.sqrt(var[0])), abs=1e-9)
+    assert point.ucb == pytest.approx(mean[0] + 2.0 * np.sqrt(var[0]), abs=1e-9)
 
 
 def test_same_seed_same_point_and_avoided_points_are_kept_away(bowl_model):

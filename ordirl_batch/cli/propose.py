@@ -8,6 +8,7 @@ from typing import Annotated
 import typer
 
 from ordirl_batch.cli.common import WAIT_DEFAULT, Wait, handles_errors, out
+from ordirl_batch.constants import DEFAULT_LAMBDA
 
 CampaignDir = Annotated[Path, typer.Option("--campaign", help="Campaign directory.")]
 Mode = Annotated[str, typer.Option(
@@ -17,10 +18,9 @@ Mode = Annotated[str, typer.Option(
                    "variable kappa of Eq. 8.")]
 Kappa = Annotated[float | None, typer.Option("--kappa", help="A fixed kappa (with exploit).")]
 MODE_HELP_DEFAULT = "top"  # = propose.config.DEFAULT_MODE (not imported: --help stays torch-free)
-LAMBDA_HELP_DEFAULT = 0.1  # = propose.config.DEFAULT_LAMBDA (not imported: --help stays torch-free)
 Lambda = Annotated[float | None, typer.Option(
     "--lambda", help="Eq. 8 interval width, share of the search box span (explore only; "
-                     f"default {LAMBDA_HELP_DEFAULT}).")]
+                     f"default {DEFAULT_LAMBDA}).")]
 N = Annotated[int, typer.Option("--n", help="Proposals in the batch.")]
 Seed = Annotated[int, typer.Option("--seed", help="Random seed (same seed, same batch).")]
 Urdf = Annotated[Path | None, typer.Option(
@@ -65,15 +65,12 @@ def propose_command(campaign: CampaignDir = Path("campaign"), mode: Mode = MODE_
     CSV, slowed down uniformly where a velocity or acceleration limit would be exceeded; its
     pre-flight report is printed and stored in the batch manifest.
     """
-    import torch
-
     from ordirl_batch.errors import InputDataError
-    from ordirl_batch.propose.config import DEFAULT_LAMBDA, ProposeConfig
+    from ordirl_batch.propose.config import ProposeConfig
     from ordirl_batch.propose.limits import LimitOptions, parse_positions, parse_values
     from ordirl_batch.propose.motion import ExecutionOptions
     from ordirl_batch.propose.stage import propose
 
-    torch.set_num_threads(1)  # small matrices: threads only add overhead
     if lambda_ is not None and mode != "explore":
         raise InputDataError(f"--lambda {lambda_} applies to --mode explore only "
                              f"(the variable kappa of Eq. 8), not --mode {mode}")

@@ -10,7 +10,7 @@ import numpy as np
 from ordirl_batch.acquisition.box import DEFAULT_MARGIN
 from ordirl_batch.acquisition.top_tier import TopTierOptions
 from ordirl_batch.acquisition.ucb import UcbOptions
-from ordirl_batch.constants import DEFAULT_BATCH_SIZE, EXPLOIT_KAPPA
+from ordirl_batch.constants import DEFAULT_BATCH_SIZE, DEFAULT_LAMBDA, EXPLOIT_KAPPA
 from ordirl_batch.errors import InputDataError
 from ordirl_batch.propose.motion import ExecutionOptions
 from ordirl_batch.propose.preflight import Preflight
@@ -20,7 +20,6 @@ from ordirl_batch.propose.preflight import Preflight
 # reward RMSE 0.796 +- 0.048 at lambda = 0.1, the lowest of 0.05 / 0.1 / 0.2 / 0.3 / 0.45
 # (0.847, 0.796, 0.832, 0.834, 0.825); paired against 0.2: -0.036 +- 0.042, lower in 8/10 seeds;
 # against 0.05: -0.051 +- 0.047. The differences are small: a weak preference, not a sharp optimum.
-DEFAULT_LAMBDA = 0.1
 # exploit / explore: the paper's UCB (kappa = 2 / Eq. 8). top: the probability of the top tier in
 # a trust region around the best episodes (acquisition/top_tier.py); best: the same choice, meant
 # for ``--n 1``, the one trajectory the model believes best, after a campaign.

@@ -23,6 +23,8 @@ from dataclasses import dataclass
 import numpy as np
 import rerun as rr
 
+from ordirl_batch.status import labelled_by_iteration, table_ii
+
 ROOT = "fit"
 
 
@@ -40,14 +42,10 @@ class FitPoint:
 
 
 def mean_tier_per_iteration(tier: np.ndarray, iteration: np.ndarray) -> dict[int, float]:
-    """Iteration -> mean tier index of its labelled episodes (iterations with none are left out)."""
-    tier, iteration = np.asarray(tier), np.asarray(iteration)
-    out = {}
-    for k in np.unique(iteration):
-        t = tier[(iteration == k) & (tier >= 0)]
-        if t.size:
-            out[int(k)] = float(t.mean())
-    return out
+    """Iteration -> mean tier index of its labelled episodes (iterations with none are left out):
+    Table II's mean (:func:`ordirl_batch.status.table_ii`)."""
+    return {k: table_ii(t)[0] for k, t in labelled_by_iteration(tier, iteration).items()
+            if t.size}
 
 
 def _bars(rec: rr.RecordingStream, path: str, points: Sequence[tuple[int, float]],
