@@ -152,8 +152,8 @@ def _fill(disk: Path, leave: int) -> None:
             pass
 
 
-def test_a_real_full_disk_in_ingest_and_fit_is_one_line(fitted_campaign_template, tiny_disk,
-                                                        tmp_path):
+def test_a_real_full_disk_in_ingest_fit_and_view_is_one_line(fitted_campaign_template, tiny_disk,
+                                                             tmp_path):
     camp = tiny_disk / "camp"
     shutil.copytree(fitted_campaign_template, camp, ignore=shutil.ignore_patterns("proposals"))
     (camp / ".lock").touch()
@@ -167,6 +167,8 @@ def test_a_real_full_disk_in_ingest_and_fit_is_one_line(fitted_campaign_template
     one_error_line(ingest(new, "--campaign", camp), "No space left on device")
     res = runner.invoke(app, ["fit", "--campaign", str(camp), "--folds", "0", "--restarts", "1"])
     one_error_line(res, "No space left on device")
+    res = runner.invoke(app, ["view", "--campaign", str(camp)])
+    one_error_line(res, str(camp / "ordirl.rrd"), "No space left on device")
     (tiny_disk / "filler").unlink()
     assert snapshot(camp) == before
 

@@ -295,11 +295,14 @@ def build_recording(campaign_dir: str | Path, out_path: str | Path | None = None
                     has_latent=model is not None or bool(data.batches))
     tier_of = {i: int(t) for i, t in zip(ep.ids, ep.tier, strict=True) if t >= 0}
 
-    def _write(tmp: Path) -> None:
+    def _encode() -> bytes:
+        # Encoded in memory, written by atomic.write_bytes: a full disk is one OutputError naming
+        # the file (rerun's own file sink logs the failure to stderr and its flush then stalls).
         rec = rr.RecordingStream(application_id=APPLICATION_ID, recording_id=_recording_id(data))
         rec.set_log_time_enabled(False)
+        stream = rec.binary_stream()
         try:
-            rec.save(tmp, default_blueprint=build_blueprint(layout))
+            rec.send_blueprint(build_blueprint(layout), make_active=False, make_default=True)
             rec.send_recording_name(f"ordirl campaign {data.root.name}")
             trajectories.log_trajectories(rec, trajs, m.channels, tiers, chain=chain,
                                           animate=best, ee_override=poses or None,
@@ -323,11 +326,11 @@ def build_recording(campaign_dir: str | Path, out_path: str | Path | None = None
                                         saved_hash=None if model is None else model.model_hash,
                                         saved_z=saved_z)
             diagnostics.log_diagnostics(rec, ep.tier, ep.iteration, fits)
-            rec.flush()
+            return stream.read(flush=True) or b""
         finally:
             rec.disconnect()
 
-    atomic.write_with(out, _write)
+    atomic.write_bytes(out, _encode())
     return report
 
 
