@@ -214,7 +214,12 @@ class Manifest:
             validate(obj, "manifest", source)
         except OrdirlError as e:
             raise CampaignError(str(e)) from None
-        return cls(**{f.name: obj[f.name] for f in dataclasses.fields(cls) if f.name in obj})
+        try:
+            return cls(**{f.name: obj[f.name] for f in dataclasses.fields(cls) if f.name in obj})
+        except OrdirlError as e:  # a rule across fields (the channel layout): name the file
+            if e.path is not None or source is None:
+                raise
+            raise CampaignError(str(e), source) from None
 
 
 def dataset_columns() -> tuple[str, ...]:

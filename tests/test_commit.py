@@ -140,3 +140,15 @@ def test_a_campaign_written_before_generations_still_reads_and_moves_on(tmp_path
     c.write_dataset(df)
     assert not (tmp_path / "dataset.parquet").exists()  # two commits later
     assert c.read_dataset().equals(df) and isinstance(df, pl.DataFrame)
+
+
+def test_a_manifest_whose_fields_disagree_is_one_error_naming_the_file(tmp_path):
+    c, m = Campaign(tmp_path), _manifest()
+    c.write(m, _rows(m))
+    obj = json.loads(c.manifest_path.read_text())
+    obj["channel_layout"] = [{"topic": "/joint_states", "schema_name": m.schema_name,
+                              "names": ["j1"], "channels": ["j1", "j2"]}]
+    c.manifest_path.write_text(json.dumps(obj))
+    with pytest.raises(CampaignError) as e:
+        c.read_manifest()
+    assert str(e.value).startswith(f"{c.manifest_path}: ")
