@@ -32,7 +32,7 @@ def test_layout_round_trips_through_the_file_and_gives_each_topic_its_columns(tm
                                                                "/right/joint_states"]
     assert on_disk["channel_layout"][1]["names"] == []
     back = camp.read_manifest()
-    assert back == m and back.layout == m.channel_layout
+    assert back == m.replace(generation=1) and back.layout == m.channel_layout
     left, right = back.layout
     assert back.columns(left) == slice(0, 2) and back.columns(right) == slice(2, 5)
     assert back.channels[back.columns(right)] == ("joint_0", "joint_1", "joint_2")
