@@ -234,3 +234,21 @@ def test_library_warnings_are_captured_one_line_each_and_dropped_before_an_error
         noisy(True)
     assert type(e.value).__name__ == "Exit"
     assert capsys.readouterr().err == "error: x/manifest.json: broken\n"
+
+
+def test_propose_refuses_labels_changed_since_the_fit_and_writes_nothing(fresh_campaign):
+    import polars as pl
+
+    camp = Campaign(fresh_campaign)
+    df = camp.read_dataset()
+    first = df["episode_id"][0]
+    tiers = camp.read_manifest().tiers
+    other = next(t for t in tiers if t != df["tier"][0])
+    camp.write_dataset(df.with_columns(
+        pl.when(pl.col("episode_id") == first).then(pl.lit(other)).otherwise(pl.col("tier"))
+        .cast(df.schema["tier"]).alias("tier")))
+    before = snapshot(fresh_campaign)
+    res = runner.invoke(app, ["propose", "--campaign", str(fresh_campaign), "--n", "2"])
+    line = one_error_line(res, "labels changed since the model was fitted", repr(first))
+    assert str(camp.model_dir) in line
+    assert snapshot(fresh_campaign) == before and camp.iteration_dirs() == []
