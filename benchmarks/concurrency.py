@@ -2,7 +2,7 @@
 
     python benchmarks/concurrency.py [--trials 20] [--quick] [--out benchmarks/results]
 
-Each trial starts two real ``ordirl`` processes (``python -m cli.main``), the second after a
+Each trial starts two real ``ordirl`` processes (``python -m ordirl_batch.cli.main``), the second after a
 random delay of 0-0.5 s (seeded by the trial number), counted from the start of the first
 (ingest || ingest: they race for the lock) or from when the first holds the lock (ingest ||
 propose: the second arrives while the first writes):
@@ -41,7 +41,7 @@ SAMPLE = REPO / "sample_logs"
 
 def _ordirl(*args: str) -> subprocess.Popen:
     env = dict(os.environ, PYTHONPATH=str(REPO), OMP_NUM_THREADS="1")
-    return subprocess.Popen([sys.executable, "-m", "cli.main", *args], env=env, text=True,
+    return subprocess.Popen([sys.executable, "-m", "ordirl_batch.cli.main", *args], env=env, text=True,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE)
 
 

@@ -17,11 +17,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from cli.common import handles_errors
-from cli.main import app
 from typer.testing import CliRunner
 
 from ordirl_batch.campaign import Campaign
+from ordirl_batch.cli.common import handles_errors
+from ordirl_batch.cli.main import app
 from ordirl_batch.errors import InputDataError
 from ordirl_batch.ingest.align import moving_span
 from tests.fixtures.ingest import motion, snapshot

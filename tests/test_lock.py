@@ -12,11 +12,11 @@ import time
 from pathlib import Path
 
 import pytest
-from cli.main import app
 from typer.testing import CliRunner
 
 from ordirl_batch import lock
 from ordirl_batch.campaign import Campaign
+from ordirl_batch.cli.main import app
 from ordirl_batch.errors import CampaignError
 
 REPO = Path(__file__).resolve().parent.parent
