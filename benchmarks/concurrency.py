@@ -2,10 +2,10 @@
 
     python benchmarks/concurrency.py [--trials 20] [--quick] [--out benchmarks/results]
 
-Each trial starts two real ``ordirl`` processes (``python -m ordirl_batch.cli.main``), the second after a
-random delay of 0-0.5 s (seeded by the trial number), counted from the start of the first
-(ingest || ingest: they race for the lock) or from when the first holds the lock (ingest ||
-propose: the second arrives while the first writes):
+Each trial starts two real ``ordirl`` processes (``python -m ordirl_batch.cli.main``), the
+second after a random delay of 0-0.5 s (seeded by the trial number), counted from the start of
+the first (ingest || ingest: they race for the lock) or from when the first holds the lock
+(ingest || propose: the second arrives while the first writes):
 
   ingest || ingest   two ingests of disjoint halves of the sample demos into one new campaign;
                      afterwards every episode of both must be in the dataset.
@@ -41,8 +41,8 @@ SAMPLE = REPO / "sample_logs"
 
 def _ordirl(*args: str) -> subprocess.Popen:
     env = dict(os.environ, PYTHONPATH=str(REPO), OMP_NUM_THREADS="1")
-    return subprocess.Popen([sys.executable, "-m", "ordirl_batch.cli.main", *args], env=env, text=True,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    return subprocess.Popen([sys.executable, "-m", "ordirl_batch.cli.main", *args], env=env,
+                            text=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
 
 
 def _halves(work: Path) -> tuple[Path, Path]:
@@ -101,15 +101,21 @@ def _check(camp: Path, expected: set[str]) -> dict[str, Any]:
             "counter_ok": counted == list(range(1, m.iteration + 1))}
 
 
-def run(trials: int, work: Path, log=print) -> dict[str, Any]:
+def _setup(work: Path) -> tuple[Path, Path, Path]:
+    """The two halves of the sample demos and a campaign of the first, fitted."""
     a, b = _halves(work)
-    expected = {f.stem for f in SAMPLE.glob("*.mcap")}
     fitted = work / "fitted"
     for args in (_ingest(a, fitted), ["fit", "--campaign", str(fitted), "--restarts", "1",
                                       "--folds", "0", "--latent-dim", "2"]):
         p = _ordirl(*args)
         out, err = p.communicate()
         assert p.returncode == 0, err
+    return a, b, fitted
+
+
+def run(trials: int, work: Path, log=print) -> dict[str, Any]:
+    a, b, fitted = _setup(work)
+    expected = {f.stem for f in SAMPLE.glob("*.mcap")}
     res: dict[str, Any] = {"ingest_ingest": [], "ingest_propose": []}
     for t in range(trials):
         delay = random.Random(t).uniform(0.0, 0.5)
@@ -134,26 +140,43 @@ def run(trials: int, work: Path, log=print) -> dict[str, Any]:
             f"exit {res['ingest_ingest'][-1]['exit']}; ingest||propose ({row['order']}) lost "
             f"{row['lost']}, iteration {row['iteration']}, counter ok {row['counter_ok']}, "
             f"exit {row['exit']}")
-    # The no-wait variant: the second writer fails at once, naming the first.
-    camp = work / "nowait"
-    p1 = _ordirl(*_ingest(a, camp))
-    _wait_locked(camp, p1)
-    p2 = _ordirl(*_ingest(b, camp, wait="0"))
-    _, err2 = p2.communicate()
-    p1.communicate()
-    res["no_wait"] = {"exit": p2.returncode, "stderr": err2.strip(),
-                      "names_holder": f"pid {p1.pid}" in err2 and err2.count("\n") == 1}
+    res["no_wait"] = no_wait(work, fitted, b)
     return res
+
+
+def no_wait(work: Path, fitted: Path, logs: Path) -> dict[str, Any]:
+    """A fit holds the lock (it takes seconds); an ingest with ``--wait 0`` must fail at once
+    with one line naming the fit's pid."""
+    camp = work / "nowait"
+    shutil.copytree(fitted, camp)
+    p1 = _ordirl("fit", "--campaign", str(camp), "--restarts", "2", "--folds", "5")
+    _wait_locked(camp, p1)
+    p2 = _ordirl(*_ingest(logs, camp, wait="0"))
+    _, err2 = p2.communicate()
+    running = p1.poll() is None  # the fit still held the lock when the ingest gave up
+    p1.communicate()
+    return {"exit": p2.returncode, "stderr": err2.strip(), "holder_running": running,
+            "names_holder": f"pid {p1.pid}" in err2 and err2.count("\n") == 1}
 
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--trials", type=int, default=20)
     p.add_argument("--quick", action="store_true", help="2 trials")
+    p.add_argument("--no-wait-only", action="store_true",
+                   help="only the --wait 0 check (a fit holds the lock, an ingest gives up)")
     p.add_argument("--out", type=Path, default=REPO / "benchmarks" / "results")
     args = p.parse_args(argv)
     trials = 2 if args.quick else args.trials
     t0 = time.perf_counter()
+    if args.no_wait_only:
+        with tempfile.TemporaryDirectory(prefix="ordirl-conc-") as tmp:
+            a, b, fitted = _setup(Path(tmp))
+            nw = no_wait(Path(tmp), fitted, b)
+        print(f"--wait 0 while a fit holds the lock: exit {nw['exit']}, holder still running "
+              f"{nw['holder_running']}, one line naming it: {nw['names_holder']} "
+              f"({nw['stderr'][:200]})")
+        return 0 if nw["names_holder"] and nw["exit"] == 2 else 1
     with tempfile.TemporaryDirectory(prefix="ordirl-conc-") as tmp:
         res = run(trials, Path(tmp))
     ii, ip = res["ingest_ingest"], res["ingest_propose"]

@@ -37,9 +37,10 @@ def test_two_ingests_at_once_lose_no_episode(make_logs, tmp_path):
     env = dict(os.environ, PYTHONPATH=str(REPO))
     for trial in range(2):
         camp = tmp_path / f"camp{trial}"
-        procs = [subprocess.Popen([sys.executable, "-m", "ordirl_batch.cli.main", "ingest", str(logs),
-                                   "--labels", str(logs / "labels.csv"), "--campaign", str(camp),
-                                   "--workers", "1", "--no-progress", "--wait", "120"],
+        procs = [subprocess.Popen([sys.executable, "-m", "ordirl_batch.cli.main", "ingest",
+                                   str(logs), "--labels", str(logs / "labels.csv"),
+                                   "--campaign", str(camp), "--workers", "1", "--no-progress",
+                                   "--wait", "120"],
                                   env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                                   text=True) for logs in (a, b)]
         outs = [p.communicate() for p in procs]
