@@ -150,12 +150,7 @@ def trajectory(
     Returns:
         Trajectories, shape ``(N, T, d)`` (always three axes, also for a 1-D ``W``).
     """
-    W = np.asarray(W, dtype=np.float64)
-    if W.ndim == 1:
-        W = W[None]
-    B, d = int(n_basis), int(n_dofs)
-    if W.ndim != 2 or W.shape[1] != d * B:
-        raise InputDataError(f"W must be (N, {d * B}) for {d} dofs x {B} basis, got {W.shape}")
+    W, B, d = _weights(W, n_basis, n_dofs)
     if phase is None:
         s = phase_grid(DEFAULT_N_PHASE if n_steps is None else n_steps)
     else:
@@ -189,12 +184,7 @@ def trajectory_derivatives(
     """
     if not (np.isfinite(duration_s) and duration_s > 0):
         raise InputDataError(f"duration must be finite and > 0, got {duration_s}")
-    W = np.asarray(W, dtype=np.float64)
-    if W.ndim == 1:
-        W = W[None]
-    B, d = int(n_basis), int(n_dofs)
-    if W.ndim != 2 or W.shape[1] != d * B:
-        raise InputDataError(f"W must be (N, {d * B}) for {d} dofs x {B} basis, got {W.shape}")
+    W, B, d = _weights(W, n_basis, n_dofs)
     Psi, dPsi, d2Psi = basis_derivatives(np.asarray(phase, dtype=np.float64).reshape(-1), B)
     omega = W.reshape(W.shape[0], d, B)  # (N, d, B)
     Y = np.einsum("tb,ndb->ntd", Psi, omega)  # Eq. (9)
@@ -217,3 +207,14 @@ def reconstruction_rmse(
     s = phase_grid(T) if phase is None else phase
     Y_hat = trajectory(W, n_basis, d, phase=s)
     return np.sqrt(np.mean((Y_hat - Y) ** 2, axis=(1, 2)))
+
+
+def _weights(W: np.ndarray, n_basis: int, n_dofs: int) -> tuple[np.ndarray, int, int]:
+    """``W`` as float64 ``(N, d * B)`` (a 1-D ``W`` is one row), with ``B`` and ``d``; checked."""
+    W = np.asarray(W, dtype=np.float64)
+    if W.ndim == 1:
+        W = W[None]
+    B, d = int(n_basis), int(n_dofs)
+    if W.ndim != 2 or W.shape[1] != d * B:
+        raise InputDataError(f"W must be (N, {d * B}) for {d} dofs x {B} basis, got {W.shape}")
+    return W, B, d

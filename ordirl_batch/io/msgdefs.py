@@ -13,12 +13,8 @@ from ordirl_batch.schemas import load_schema
 
 _SEP = "=" * 80
 
-JOINT_STATE_MSGDEF = f"""std_msgs/Header header
-string[] name
-float64[] position
-float64[] velocity
-float64[] effort
-{_SEP}
+# The dependencies both messages share: std_msgs/Header and its builtin_interfaces/Time.
+_HEADER_DEPS = f"""{_SEP}
 MSG: std_msgs/Header
 builtin_interfaces/Time stamp
 string frame_id
@@ -28,21 +24,26 @@ int32 sec
 uint32 nanosec
 """
 
+JOINT_STATE_MSGDEF = (
+    """std_msgs/Header header
+string[] name
+float64[] position
+float64[] velocity
+float64[] effort
+"""
+    + _HEADER_DEPS
+)
+
 
 # trajectory_msgs/msg/JointTrajectory and JointTrajectoryPoint (ROS 2 Humble ... Rolling), with
 # builtin_interfaces/Duration for time_from_start: what joint_trajectory_controller consumes.
-JOINT_TRAJECTORY_MSGDEF = f"""std_msgs/Header header
+JOINT_TRAJECTORY_MSGDEF = (
+    """std_msgs/Header header
 string[] joint_names
 JointTrajectoryPoint[] points
-{_SEP}
-MSG: std_msgs/Header
-builtin_interfaces/Time stamp
-string frame_id
-{_SEP}
-MSG: builtin_interfaces/Time
-int32 sec
-uint32 nanosec
-{_SEP}
+"""
+    + _HEADER_DEPS
+    + f"""{_SEP}
 MSG: trajectory_msgs/JointTrajectoryPoint
 float64[] positions
 float64[] velocities
@@ -54,6 +55,7 @@ MSG: builtin_interfaces/Duration
 int32 sec
 uint32 nanosec
 """
+)
 
 
 def foxglove_pose_schema_bytes() -> bytes:
