@@ -20,7 +20,6 @@ from __future__ import annotations
 import logging
 import os
 import signal
-import sys
 import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
@@ -39,6 +38,7 @@ from rich.progress import (
 )
 
 from ordirl_batch.errors import InputDataError, OrdirlError
+from ordirl_batch.procs import set_parent_death_signal
 
 S = TypeVar("S")
 R = TypeVar("R")
@@ -76,13 +76,7 @@ def _die_with_parent(parent: int) -> None:
     the parent pid. Without this a worker whose parent was killed waits on its call queue
     forever (it holds the queue's other end itself).
     """
-    if sys.platform.startswith("linux"):
-        try:
-            import ctypes
-
-            ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
-        except OSError:
-            pass
+    set_parent_death_signal(signal.SIGKILL)
     if os.getppid() != parent:  # the parent died before the line above ran
         os._exit(1)
 

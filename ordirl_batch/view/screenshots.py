@@ -28,6 +28,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ordirl_batch.procs import set_parent_death_signal
+
 VULKAN_PACKAGE = "mesa-vulkan-drivers"
 WINDOW = (1600, 1000)  # logical points; pictures are this size (pixels_per_point 1)
 _ICD_DIRS = ("/usr/share/vulkan/icd.d", "/etc/vulkan/icd.d", "/usr/local/share/vulkan/icd.d")
@@ -84,8 +86,7 @@ def _rerun_exe() -> str:
 def _die_with_parent() -> None:
     """In the child before exec (Linux): SIGTERM when the process that started it dies, so that
     no headless viewer outlives a killed test run."""
-    if sys.platform.startswith("linux"):
-        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    set_parent_death_signal(signal.SIGTERM)
 
 
 def _free_port() -> int:
