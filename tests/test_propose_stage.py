@@ -135,3 +135,28 @@ def test_best_mode_writes_the_one_most_probable_top_tier_trajectory(fresh_campai
     box = SearchBox.from_points(fitted.Z)
     U = np.random.default_rng(1).uniform(size=(2000, box.dim))
     assert rec.p_top >= fitted.reward.predict_proba(box.from_unit(U))[:, -1].max() - 0.05
+
+
+def test_each_proposal_is_written_once_the_mcap_record_manifest_entry_and_report_agree(
+        fresh_campaign):
+    """The batch manifest's entry and the report's line are read back from disk / the report and
+    compared with the MCAP's own record (and the manifest's tier names), field by field."""
+    report = propose(fresh_campaign, ProposeConfig(mode="exploit", seed=1, **FAST))
+    batch = json.loads((report.directory / "manifest.json").read_text())
+    tiers = Campaign(fresh_campaign).read_manifest().tiers
+    assert [e["episode_id"] for e in batch["proposals"]] == [p.episode_id for p in report.proposals]
+    for p, entry in zip(report.proposals, batch["proposals"], strict=True):
+        rec = parse_proposal_record(read_episode(report.directory / entry["file"])
+                                    .metadata[PROPOSAL_METADATA])
+        assert p.path == report.directory / entry["file"]
+        assert (report.directory / entry["csv"]).is_file()
+        for field in ("episode_id", "index", "mu", "sigma", "kappa", "ucb", "clipped", "p_top",
+                      "time_scale"):
+            assert entry[field] == getattr(rec, field), field
+        assert tuple(entry["z"]) == rec.z == p.z
+        assert tuple(entry["clipped_channels"]) == rec.clipped_channels
+        assert entry["believed_tier"] == tiers[rec.believed_tier] == p.believed_tier
+        assert (p.mu, p.sigma, p.kappa, p.ucb, p.clipped, p.p_top) == (
+            rec.mu, rec.sigma, rec.kappa, rec.ucb, rec.clipped, rec.p_top)
+        assert entry["preflight"] == p.preflight.to_json()
+        assert entry["preflight"]["episode_id"] == rec.episode_id

@@ -13,7 +13,7 @@ from ordirl_batch.acquisition.ucb import UcbOptions
 from ordirl_batch.constants import DEFAULT_BATCH_SIZE, DEFAULT_LAMBDA, EXPLOIT_KAPPA
 from ordirl_batch.errors import InputDataError
 from ordirl_batch.propose.motion import ExecutionOptions
-from ordirl_batch.propose.preflight import Preflight
+from ordirl_batch.propose.record import Proposal
 
 # Eq. (8)'s interval width as a share of the search box span; the paper asks for (0, 0.5).
 # benchmarks/propose.py --part toy (Sec. IV-A task, 20 demos, two explore batches of 5, 10 seeds):
@@ -94,30 +94,13 @@ class ProposeConfig:
 
 
 @dataclass(frozen=True)
-class ProposalSummary:
-    """One written proposal, as reported."""
-
-    episode_id: str
-    path: Path
-    z: tuple[float, ...]
-    mu: float
-    sigma: float
-    kappa: float
-    ucb: float
-    believed_tier: str
-    clipped: bool
-    preflight: Preflight | None = None
-    p_top: float | None = None
-
-
-@dataclass(frozen=True)
 class ProposeReport:
     """What ``propose`` wrote: the iteration, its folder, the proposals, and timings."""
 
     iteration: int
     directory: Path
     mode: str
-    proposals: tuple[ProposalSummary, ...]
+    proposals: tuple[Proposal, ...]  # the report's line: Proposal's properties
     limits_source: str
     elapsed_s: float
     labels_template: Path

@@ -217,8 +217,8 @@ def write_iteration(campaign: Campaign, manifest: Manifest, iteration: int,
     try:
         with atomic.atomic_dir(target, replace=False) as tmp:
             for motion, rec in zip(motions, records, strict=True):
-                _write_mcap(tmp / f"{rec.episode_id}.mcap", motion, manifest, rec, controllers)
-                atomic.write_text(tmp / f"{rec.episode_id}.csv",
+                _write_mcap(tmp / rec.mcap_file, motion, manifest, rec, controllers)
+                atomic.write_text(tmp / rec.csv_file,
                                   motion_csv(motion, manifest.channels))
             atomic.write_json(tmp / MANIFEST_FILE, batch_manifest)
             atomic.write_text(tmp / LABELS_TEMPLATE_FILE,

@@ -5,6 +5,10 @@ JSON list, ``clipped`` as ``"true"``/``"false"`` and ``joint_limits`` (the posit
 and acceleration limits the motion was planned against, ``JointLimits.to_json``) as a JSON
 object. :func:`parse_proposal_record` is the reader's side (``ordirl ingest`` needs only
 ``iteration``; ``ordirl check`` the time scaling and the limits).
+
+:class:`Proposal` is the one object ``propose`` builds per proposal: its record, and what only the
+batch manifest and the report add (the tier's name, the folder, the pre-flight). The batch
+manifest's entry (:meth:`Proposal.manifest_entry`) and the report's fields are derived from it.
 """
 
 from __future__ import annotations
@@ -13,10 +17,13 @@ import json
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from ordirl_batch.errors import McapInputError, OrdirlError
 from ordirl_batch.schemas import validate
+
+if TYPE_CHECKING:
+    from ordirl_batch.propose.preflight import Preflight
 
 RECORD_FORMAT = "1"
 
@@ -50,6 +57,16 @@ class ProposalRecord:
     joint_limits: Mapping[str, Any] | None = None
     p_top: float | None = None  # probability of the top tier under the fitted model
 
+    @property
+    def mcap_file(self) -> str:
+        """The proposal's MCAP, relative to its ``iter_XXX`` folder."""
+        return f"{self.episode_id}.mcap"
+
+    @property
+    def csv_file(self) -> str:
+        """The proposal's time / joint positions table, relative to its folder."""
+        return f"{self.episode_id}.csv"
+
     def to_metadata(self) -> dict[str, str]:
         """The string map written into the MCAP (validated against the schema)."""
         out = {
@@ -82,6 +99,80 @@ class ProposalRecord:
             out["p_top"] = repr(float(self.p_top))
         validate(out, "proposal_record")
         return out
+
+
+@dataclass(frozen=True)
+class Proposal:
+    """One written proposal: the single source of its MCAP record (:attr:`record`), its entry in
+    the batch manifest (:meth:`manifest_entry`) and its line in the report (the properties).
+
+    Attributes:
+        record: what the MCAP carries (``believed_tier`` as the tier's index).
+        tier_name: ``manifest.tiers[record.believed_tier]``, the name the manifest and report use.
+        folder: the ``proposals/iter_XXX`` folder it is written to.
+        preflight: the pre-flight report of its motion.
+    """
+
+    record: ProposalRecord
+    tier_name: str
+    folder: Path
+    preflight: Preflight
+
+    @property
+    def episode_id(self) -> str:
+        return self.record.episode_id
+
+    @property
+    def path(self) -> Path:
+        return self.folder / self.record.mcap_file
+
+    @property
+    def z(self) -> tuple[float, ...]:
+        return self.record.z
+
+    @property
+    def mu(self) -> float:
+        return self.record.mu
+
+    @property
+    def sigma(self) -> float:
+        return self.record.sigma
+
+    @property
+    def kappa(self) -> float:
+        return self.record.kappa
+
+    @property
+    def ucb(self) -> float:
+        return self.record.ucb
+
+    @property
+    def believed_tier(self) -> str:
+        """The tier's name (the record holds its index)."""
+        return self.tier_name
+
+    @property
+    def clipped(self) -> bool:
+        return self.record.clipped
+
+    @property
+    def p_top(self) -> float | None:
+        return self.record.p_top
+
+    def manifest_entry(self) -> dict[str, Any]:
+        """The entry of ``proposals`` in the batch's ``manifest.json``
+        (``schemas/proposals.schema.json``)."""
+        r = self.record
+        entry: dict[str, Any] = {
+            "episode_id": r.episode_id, "file": r.mcap_file, "index": r.index, "z": list(r.z),
+            "mu": r.mu, "sigma": r.sigma, "kappa": r.kappa, "ucb": r.ucb,
+            "believed_tier": self.tier_name}
+        if r.p_top is not None:
+            entry["p_top"] = r.p_top
+        entry |= {"clipped": r.clipped, "clipped_channels": list(r.clipped_channels)}
+        if r.time_scale is not None:
+            entry["time_scale"] = r.time_scale
+        return entry | {"csv": r.csv_file, "preflight": self.preflight.to_json()}
 
 
 def parse_proposal_record(record: Mapping[str, str],

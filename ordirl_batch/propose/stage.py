@@ -23,7 +23,7 @@ from ordirl_batch.acquisition.top_tier import p_top, select_top_batch
 from ordirl_batch.campaign import Campaign, tier_index, writes_campaign
 from ordirl_batch.errors import CampaignError
 from ordirl_batch.propose import limits as joint_limits
-from ordirl_batch.propose.config import UCB_MODES, ProposalSummary, ProposeConfig, ProposeReport
+from ordirl_batch.propose.config import UCB_MODES, ProposeConfig, ProposeReport
 from ordirl_batch.propose.decode import decode_latent, decode_weights, timing_from_dataset
 from ordirl_batch.propose.export import (
     check_writable,
@@ -32,7 +32,7 @@ from ordirl_batch.propose.export import (
     next_iteration,
     write_iteration,
 )
-from ordirl_batch.propose.record import ProposalRecord, episode_id
+from ordirl_batch.propose.record import Proposal, ProposalRecord, episode_id
 
 
 def _kappa_rule(config: ProposeConfig, Z_labelled: np.ndarray, box: SearchBox) -> KappaRule:
@@ -95,29 +95,21 @@ def propose(campaign_dir: str | Path, config: ProposeConfig | None = None) -> Pr
         decoded = decode_weights(W_picked, manifest.n_basis, manifest.n_dofs, timing, limits)
     plans = make_executable(new_ids, decoded.W, manifest, df, timing, limits, config.execution)
     mode = config.mode
-    records, summaries, entries = [], [], []
     folder = campaign.iteration_dir(iteration)
+    proposals = []  # one Proposal each: its MCAP record, manifest entry and report line
     for p, eid, plan, pt in zip(batch.picks, new_ids, plans, top, strict=True):
         clipped = plan.motion.clipped
         channels = [c for c, flag in zip(manifest.channels, clipped, strict=True) if flag]
-        tier_name = manifest.tiers[p.believed_tier]
-        records.append(ProposalRecord(
+        record = ProposalRecord(
             episode_id=eid, iteration=iteration, index=p.index, z=tuple(p.z.tolist()), mu=p.mu,
             sigma=p.sigma, kappa=p.kappa, ucb=p.ucb, model_hash=fitted.model_hash, mode=mode,
             clipped=bool(clipped.any()), believed_tier=p.believed_tier,
             lambda_=lambda_, seed=config.seed,
             clipped_channels=tuple(channels), limits=limits.source,
             time_scale=plan.motion.time_scale, joint_limits=limits.to_json(manifest.channels),
-            p_top=float(pt)))
-        entries.append({"episode_id": eid, "file": f"{eid}.mcap", "index": p.index,
-                        "z": p.z.tolist(), "mu": p.mu, "sigma": p.sigma, "kappa": p.kappa,
-                        "ucb": p.ucb, "believed_tier": tier_name, "p_top": float(pt),
-                        "clipped": bool(clipped.any()), "clipped_channels": channels,
-                        "time_scale": plan.motion.time_scale, "csv": f"{eid}.csv",
-                        "preflight": plan.preflight.to_json()})
-        summaries.append(ProposalSummary(eid, folder / f"{eid}.mcap", tuple(p.z.tolist()), p.mu,
-                                         p.sigma, p.kappa, p.ucb, tier_name, bool(clipped.any()),
-                                         preflight=plan.preflight, p_top=float(pt)))
+            p_top=float(pt))
+        proposals.append(Proposal(record, manifest.tiers[p.believed_tier], folder,
+                                  plan.preflight))
     batch_manifest: dict[str, Any] = {
         "format_version": 1, "iteration": iteration,
         "created_utc": datetime.now(UTC).isoformat(timespec="seconds"),
@@ -135,17 +127,18 @@ def propose(campaign_dir: str | Path, config: ProposeConfig | None = None) -> Pr
         "controllers": controllers,
         "topic": manifest.topic, "schema_name": manifest.schema_name,
         "channels": list(manifest.channels), "tiers": list(manifest.tiers),
-        "proposals": entries,
+        "proposals": [q.manifest_entry() for q in proposals],
     }
     # One commit: the complete folder (with a copy of the model loaded above), then the manifest
     # that counts it. A kill before the manifest's replace leaves an uncounted folder, which
     # readers ignore and the next writer removes.
     with campaign.commit(manifest) as commit:
-        write_iteration(campaign, manifest, iteration, [e.motion for e in plans], records,
+        write_iteration(campaign, manifest, iteration, [e.motion for e in plans],
+                        [q.record for q in proposals],
                         batch_manifest, model_dir=model_dir, controllers=controllers)
         commit.manifest = manifest.replace(iteration=iteration)
     return ProposeReport(iteration=iteration, directory=folder, mode=mode,
-                         proposals=tuple(summaries), limits_source=limits.source,
+                         proposals=tuple(proposals), limits_source=limits.source,
                          elapsed_s=time.perf_counter() - t0,
                          labels_template=folder / "labels_template.csv")
 
