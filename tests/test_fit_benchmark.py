@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from benchmarks import fit as suite
 from benchmarks.fit_families import FAMILIES, make_instance
@@ -17,7 +18,12 @@ def test_quick_suite_reports_both_sets_and_the_targets():
     by = rep["summary"]["raters"]
     assert set(by) == {"ordirl", "paper", "trex"}
     assert "ece" in by["ordirl"] and "ece" not in by["trex"]  # T-REX has no tier probabilities
-    assert 0 <= rep["targets"]["raters"]["offset_within_0.2"] <= 1
+    row = next(r for r in rep["rows"] if r["family"] == "raters")
+    eff, true = row["methods"]["ordirl"]["rater_effects"], row["true_raters"]
+    err = [abs(eff[k]["offset"] - true[k]["offset"]) for k in true]
+    assert rep["targets"]["raters"]["offset_within_0.2"] == pytest.approx(
+        np.mean(np.array(err) <= 0.2))
+    assert rep["targets"]["raters"]["offset_abs_err_mean"] == pytest.approx(np.mean(err))
 
 
 def test_every_family_draws_a_valid_instance_and_the_sets_are_disjoint():

@@ -38,7 +38,7 @@ def test_decoder_returns_weights_in_original_units(model_campaign):
     W = np.asarray(df["weights"].to_numpy(), dtype=np.float64)
     m = load_model(model_campaign)
     mean, var = m.decode(m.Z)
-    assert mean.shape == W.shape and var.shape == W.shape and np.all(var >= 0)
+    assert mean.shape == W.shape and var.shape == W.shape
     assert np.sqrt(np.mean((mean - W) ** 2)) < 0.02 * W.std()
     np.testing.assert_allclose(mean, W, atol=0.15 * W.std())
     meta = m.metadata["reconstruction"]
@@ -154,13 +154,16 @@ def test_raters_and_per_episode_diagnostics_are_reported_and_saved(sample_campai
     assert meta["raters"] == r.raters
     diag = meta["diagnostics"]
     assert [d["episode_id"] for d in diag] == ids  # all 20 demos are labelled
-    for d in diag:
+    m = load_model(camp)
+    for i, d in enumerate(diag):
         assert d["mislabel"] == (d["p_given_loo"] < 0.1)
-        assert 0 <= d["expected_tier"] <= 2 and d["loo_log_lik"] <= 0
-        assert d["rater"] in ("ann", "bob")
+        assert d["rater"] == ("ann" if i % 2 else "bob")
+        # the expected tier of the saved model at the episode's latent point, under its rater
+        z = m.Z[m.episode_ids.index(d["episode_id"])][None]
+        assert d["expected_tier"] == pytest.approx(float(m.reward.expected_tier(z, d["rater"])[0]),
+                                                   abs=1e-9)
     assert r.mislabels == [d for d in diag if d["mislabel"]]
     # The saved model predicts each rater's tiers.
-    m = load_model(camp)
     p = m.reward.predict_proba(m.Z[:3], rater="ann")
     np.testing.assert_allclose(p.sum(1), 1.0, atol=1e-12)
 

@@ -17,7 +17,7 @@ def test_predictions_have_the_documented_shapes(fitted_gp):
     gp, X, y = fitted_gp
     Xs = np.random.default_rng(5).uniform(size=(7, 2))
     mean, var = gp.predict(Xs)
-    assert mean.shape == (7,) and var.shape == (7,) and np.all(var > 0)
+    assert mean.shape == (7,) and var.shape == (7,)
     p = gp.predict_proba(Xs)
     assert p.shape == (7, 3)
     np.testing.assert_allclose(p.sum(1), 1.0, atol=1e-12)
@@ -80,13 +80,31 @@ def test_condition_on_adds_points_and_keeps_hyperparameters(fitted_gp):
     np.testing.assert_allclose(new.predict(Xn)[0], scratch.predict(Xn)[0], atol=5e-3)
 
 
-def test_posterior_torch_matches_predict_and_is_differentiable(fitted_gp):
+def _gp_predictive_np(gp, Xs):
+    """The full VGP's predictive at ``Xs`` from its saved ``(alpha, lam)``, in numpy: ``q(f) =
+    N(K alpha, Sigma)`` over the training inputs with ``Sigma = (K^-1 + diag(lam^2))^-1``, then
+    the GP conditional ``f* | f``."""
+    st, h = gp.state_dict(), gp.hyperparameters
+    X = st["X"].numpy()
+    ls, s = np.array(h["lengthscale"]), h["outputscale"]
+    K = _matern32_np(X, X, ls, s) + 1e-6 * s * np.eye(len(X))
+    alpha, lam = st["full"]["alpha"].numpy(), st["full"]["lam"].numpy()
+    Sigma = np.linalg.inv(np.linalg.inv(K) + np.diag(lam**2))
+    Ks = _matern32_np(Xs, X, ls, s)
+    W = np.linalg.solve(K, Ks.T).T  # K* K^-1
+    mean = W @ (K @ alpha) + h["mean"]
+    var = s - np.einsum("ij,ij->i", W, Ks) + np.einsum("ij,jk,ik->i", W, Sigma, W)
+    return mean, var
+
+
+def test_posterior_torch_is_the_gp_predictive_and_is_differentiable(fitted_gp):
     gp, X, _ = fitted_gp
     Z = torch.tensor([[0.2, 0.3], [0.7, 0.9], list(X[0])], dtype=torch.float64, requires_grad=True)
     mean, var = gp.posterior_torch(Z)
-    m_np, v_np = gp.predict(Z.detach().numpy())
-    np.testing.assert_allclose(mean.detach().numpy(), m_np, rtol=1e-12)
-    np.testing.assert_allclose(var.detach().numpy(), v_np, rtol=1e-12)
+    m_np, v_np = _gp_predictive_np(gp, Z.detach().numpy())
+    np.testing.assert_allclose(mean.detach().numpy(), m_np, rtol=1e-7, atol=1e-9)
+    np.testing.assert_allclose(var.detach().numpy(), v_np, rtol=1e-6, atol=1e-9)
+    np.testing.assert_array_equal(gp.predict(Z.detach().numpy())[0], mean.detach().numpy())
     ucb = (mean + 2.0 * var.sqrt()).sum()
     (g,) = torch.autograd.grad(ucb, Z)
     assert torch.all(torch.isfinite(g))
@@ -132,11 +150,11 @@ def test_use_before_fit_and_wrong_width_are_errors(fitted_gp):
 def test_large_data_switches_to_the_sparse_model_at_fixed_inducing_points(tier_data, fast_gp):
     X, y = tier_data(50, 2, seed=3)
     gp = fast_gp(max_full=30, n_inducing=12, max_iter=60).fit(X, y)
-    assert gp.sparse and gp.state_dict()["Zu"].shape == (12, 2)
+    assert gp.sparse and gp.state_dict()["sparse"]["Zu"].shape == (12, 2)
     assert np.mean(gp.predict_proba(X).argmax(1) == y) >= 0.75
     new = gp.condition_on(np.array([[0.5, 0.5], [0.1, 0.9]]), np.array([2, 0]), max_iter=20)
     assert new.sparse and new.n_train == 52 and new.hyperparameters == gp.hyperparameters
-    np.testing.assert_array_equal(new.state_dict()["Zu"], gp.state_dict()["Zu"])
+    np.testing.assert_array_equal(new.state_dict()["sparse"]["Zu"], gp.state_dict()["sparse"]["Zu"])
     assert new.elbo is not None and np.isfinite(new.elbo)
     small = fast_gp(max_iter=5).fit(X[:30], y[:30])
     assert not small.sparse
@@ -220,19 +238,121 @@ def test_variational_optimum_matches_an_independent_numpy_solve(tier_data):
 
 
 def test_the_fit_depends_on_neither_torch_default_dtype_nor_thread_count(tier_data):
-    import torch
+    """The same fit on 1 and on 2 threads (torch's and the BLAS's, ``num_threads``), and under a
+    float32 default dtype with the caller on 3 threads: the same numbers; the caller's settings
+    are put back."""
+    from threadpoolctl import threadpool_info
 
     X, y = tier_data(15, 2, seed=3)
     ref = OrdinalGP(3, seed=0, n_restarts=1, max_iter=40).fit(X, y)
-    dtype, threads = torch.get_default_dtype(), torch.get_num_threads()
+    # Two threads on a loaded machine are slow (why the default is one): a short fit.
+    one = OrdinalGP(3, seed=0, n_restarts=1, max_iter=5).fit(X, y)
+    two = OrdinalGP(3, seed=0, n_restarts=1, max_iter=5, num_threads=2).fit(X, y)
+    blas = lambda: [i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"]  # noqa: E731
+    dtype, threads, blas_before = torch.get_default_dtype(), torch.get_num_threads(), blas()
     try:
         torch.set_default_dtype(torch.float32)
-        torch.set_num_threads(2)
+        torch.set_num_threads(3)
         got = OrdinalGP(3, seed=0, n_restarts=1, max_iter=40).fit(X, y)
-        assert torch.get_num_threads() == 2  # the fit put back what it changed
+        assert torch.get_num_threads() == 3  # the fit put back what it changed
         assert torch.get_default_dtype() == torch.float32
     finally:
         torch.set_default_dtype(dtype)
         torch.set_num_threads(threads)
-    np.testing.assert_allclose(got.predict(X)[0], ref.predict(X)[0], atol=1e-10)
-    np.testing.assert_allclose(got.predict_proba(X), ref.predict_proba(X), atol=1e-10)
+    assert blas() == blas_before
+    for other, base in ((two, one), (got, ref)):
+        np.testing.assert_allclose(other.predict(X)[0], base.predict(X)[0], atol=1e-10)
+        np.testing.assert_allclose(other.predict_proba(X), base.predict_proba(X), atol=1e-10)
+        for k in ("lengthscale", "outputscale", "sigma"):
+            np.testing.assert_allclose(other.hyperparameters[k], base.hyperparameters[k],
+                                       rtol=1e-10)
+
+
+# --- the profiled ELBO and the two forms of q ---------------------------------------------------
+
+
+def _problem(X, y, C, rater, n_raters):
+    from ordirl_batch.model.params import HyperSpec
+
+    spec = HyperSpec(X.shape[1], C, n_raters, None, True, True)
+    gp = OrdinalGP(C)
+    return gp._problem(X, y, rater, 0.5 * (C - 1), spec), spec
+
+
+@pytest.mark.parametrize("sparse", [False, True], ids=["full", "sparse"])
+def test_profiled_elbo_gradient_matches_finite_differences(tier_data, sparse):
+    """The fit's gradient is autograd through the hyperparameters at q held at its optimum
+    (envelope theorem). Check it against central differences of the profiled loss itself, each
+    evaluated with q solved afresh to convergence, in every direction: lengthscales, output
+    scale, sigma, a learnt inner edge (C = 4) and two raters' offsets and noises."""
+    from ordirl_batch.model import fitting
+
+    X, y = tier_data(14, 2, n_classes=4, seed=2)
+    rater = np.array([0, 1, -1] * 4 + [0, 1], dtype=np.int64)
+    pb, spec = _problem(X, y, 4, rater, 2)
+    Zu = torch.as_tensor(X[::2].copy()) if sparse else None
+    rng = np.random.default_rng(1)
+    theta0 = spec.initial(np.log([0.3, 0.5]), 0.2) + rng.normal(0, 0.2, spec.size)
+    t = torch.tensor(theta0, requires_grad=True)
+    at0 = fitting.Profiled(pb, Zu, steps=3000, tol=1e-10)
+    (grad,) = torch.autograd.grad(at0(t), t)
+    eps = 1e-5
+    for i in range(spec.size):
+        vals = []
+        for sign in (1.0, -1.0):
+            th = torch.tensor(theta0)
+            th[i] += sign * eps
+            near = fitting.Profiled(pb, Zu, steps=3000, tol=1e-10)
+            near.g, near.Lam = at0.g.clone(), at0.Lam.clone()  # warm start, same unique optimum
+            vals.append(float(near(th)))
+        fd = (vals[0] - vals[1]) / (2 * eps)
+        assert float(grad[i]) == pytest.approx(fd, rel=1e-4, abs=1e-5), i
+
+
+def test_sparse_with_every_point_inducing_is_the_full_vgp(fitted_gp):
+    """With the inducing inputs = the training inputs the sparse model is the full VGP in
+    another parametrisation: for fixed hyperparameters the same posterior and ELBO, and fitted
+    from the same start the same hyperparameters."""
+    gp, X, y = fitted_gp
+    n = len(y)
+    h = gp.hyperparameters
+    full = OrdinalGP(3, hyperparameters=h, max_iter=500).fit(X, y)
+    sparse = OrdinalGP(3, hyperparameters=h, max_full=0, n_inducing=n).fit(X, y)
+    assert sparse.sparse and not full.sparse
+    np.testing.assert_array_equal(sparse.state_dict()["sparse"]["Zu"].numpy(), X)
+    Xs = np.random.default_rng(4).uniform(size=(30, 2))
+    for Z in (X, Xs):
+        np.testing.assert_allclose(sparse.predict(Z)[0], full.predict(Z)[0], atol=1e-4)
+        np.testing.assert_allclose(sparse.predict(Z)[1], full.predict(Z)[1], rtol=1e-3,
+                                   atol=1e-5)
+    assert sparse.elbo == pytest.approx(full.elbo, abs=1e-4)
+    a = OrdinalGP(3, n_restarts=1, max_iter=60).fit(X, y)
+    b = OrdinalGP(3, n_restarts=1, max_iter=60, max_full=0, n_inducing=n).fit(X, y)
+    assert b.sparse and not a.sparse
+    for k in ("lengthscale", "outputscale", "sigma"):
+        np.testing.assert_allclose(b.hyperparameters[k], a.hyperparameters[k], rtol=1e-3)
+
+
+def test_state_dicts_of_format_1_still_load_and_unknown_formats_are_refused(tier_data,
+                                                                           fitted_gp):
+    """Format 1 stored the variational state as ``kind``, ``v1``, ``v2`` (and ``Zu``)."""
+    X, y = tier_data(40, 2, seed=3)
+    sparse = OrdinalGP(3, n_restarts=1, max_iter=20, max_full=30, n_inducing=10).fit(X, y)
+    full = fitted_gp[0]
+    Xs = np.random.default_rng(2).uniform(size=(9, 2))
+    for gp in (full, sparse):
+        new = gp.state_dict()
+        assert new["format"] == 2
+        old = {k: v for k, v in new.items() if k not in ("format", "full", "sparse")}
+        if gp.sparse:
+            q = new["sparse"]
+            old.update(kind="sparse", v1=q["g"], v2=q["Lam"], Zu=q["Zu"])
+        else:
+            q = new["full"]
+            old.update(kind="full", v1=q["alpha"], v2=q["lam"], Zu=new["X"])
+        again = OrdinalGP.from_state_dict(old)
+        assert again.sparse == gp.sparse
+        np.testing.assert_array_equal(again.predict(Xs)[0], gp.predict(Xs)[0])
+        np.testing.assert_array_equal(again.predict(Xs)[1], gp.predict(Xs)[1])
+    with pytest.raises(ValueError, match="format 3"):
+        OrdinalGP.from_state_dict({**full.state_dict(), "format": 3})

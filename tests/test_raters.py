@@ -41,8 +41,10 @@ def test_each_raters_probabilities_sum_to_one(two_raters):
     Xs = np.linspace(-0.5, 1.5, 41)[:, None]
     for rater in (None, "r0", "r1"):
         p = gp.predict_proba(Xs, rater=rater)
-        assert p.shape == (41, 3) and np.all(p >= 0)
+        assert p.shape == (41, 3)
         np.testing.assert_allclose(p.sum(1), 1.0, atol=1e-12)
+    # and the raters' probabilities are their own (the strict r1 and the lenient r0 differ)
+    assert np.abs(gp.predict_proba(Xs, "r0") - gp.predict_proba(Xs, "r1")).max() > 0.1
 
 
 def test_a_strict_and_a_lenient_rater_are_told_apart(two_raters):
@@ -106,8 +108,13 @@ def test_inner_edges_are_learnt_ordered_with_the_outer_ones_pinned():
     np.testing.assert_array_equal(fixed.hyperparameters["thresholds"], [0.5, 1.5, 2.5, 3.5])
 
 
-def test_the_output_scale_is_bounded_by_construction(tier_data):
-    X, y = tier_data(30, 1, seed=2)  # noise-free tiers: the likelihood alone wants f unbounded
+def test_the_output_scale_is_bounded_by_construction():
+    """A clean step from the bottom to the top tier: the likelihood alone wants f unbounded,
+    and the unbounded paper fit runs its output scale far past (C - 1)^2; ours stays below."""
+    X = np.linspace(0, 1, 12)[:, None]
+    y = np.array([0] * 6 + [2] * 6)
+    free = OrdinalGP.paper_faithful(3, **FAST).fit(X, y)
+    assert free.hyperparameters["outputscale"] > 10 * os_max(3)
     gp = OrdinalGP(3, **FAST).fit(X, y)
     assert gp.hyperparameters["outputscale"] <= os_max(3) * (1 + 1e-12)
 

@@ -15,8 +15,9 @@ LatentDim = Annotated[str, typer.Option(
     "the reward's leave-one-out log-likelihood over 1..4, then kept), or an integer; 0 models "
     "the reward on the weights.")]
 Seed = Annotated[int, typer.Option("--seed", help="Seed of the restarts and the k folds.")]
-Restarts = Annotated[int, typer.Option("--restarts", min=1,
-                                       help="Starts of the hyperparameter fit.")]
+Restarts = Annotated[int, typer.Option(
+    "--restarts", min=1, help="Starts of the hyperparameter fit (the first at the paper's "
+    "initialisation, the others seeded draws).")]
 Folds = Annotated[int, typer.Option("--folds", min=0, help="k of the k-fold check (0: skip).")]
 RefitLatent = Annotated[bool, typer.Option(
     "--refit-latent", help="Retrain the GPLVM on all episodes (default: keep the campaign's "
@@ -63,7 +64,7 @@ def _sigma(value: str) -> float | None:
 
 @handles_errors
 def fit_command(campaign: CampaignDir = Path("campaign"), latent_dim: LatentDim = "auto",
-                seed: Seed = 0, restarts: Restarts = 2, folds: Folds = 5,
+                seed: Seed = 0, restarts: Restarts = 1, folds: Folds = 5,
                 kernel: Kernel = "matern32", sigma: Sigma = "learn",
                 paper_faithful: Paper = False, refit_latent: RefitLatent = False,
                 wait: Wait = WAIT_DEFAULT) -> None:

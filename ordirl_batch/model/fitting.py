@@ -24,8 +24,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from ordirl_batch.model import cvi as CVI
-from ordirl_batch.model import variational as V
+from ordirl_batch.model import cvi, variational
 from ordirl_batch.model.kernel import Kernel
 from ordirl_batch.model.likelihood import Gauss, OrdinalLikelihood
 from ordirl_batch.model.optim import lbfgsb
@@ -52,6 +51,25 @@ class Problem:
     spec: HyperSpec
 
 
+@dataclass
+class FullQ:
+    """The full VGP's ``q(f)`` over the training inputs, Opper and Archambeau's form:
+    mean ``K alpha``, covariance ``(K^{-1} + diag(lam^2))^{-1}``; ``alpha``, ``lam`` ``(n,)``."""
+
+    alpha: Tensor
+    lam: Tensor
+
+
+@dataclass
+class SparseQ:
+    """The sparse model's CVI sites ``g``, ``Lam`` ``(n,)`` at the fixed inducing inputs ``Zu``
+    ``(M, d)``; the whitened ``q(v)`` follows in closed form (:func:`cvi.sparse_site_posterior`)."""
+
+    g: Tensor
+    Lam: Tensor
+    Zu: Tensor
+
+
 def ell_fn(pb: Problem, h: Hyper) -> Callable[[Tensor, Tensor], Tensor]:
     """``(mu', v) -> E_{N(mu' + c, v)}[log p(y_i | f)]`` per label ``(n,)``."""
     edges, sigma = h.per_point(pb.rater)
@@ -59,7 +77,7 @@ def ell_fn(pb: Problem, h: Hyper) -> Callable[[Tensor, Tensor], Tensor]:
                                                          edges=edges, sigma=sigma)
 
 
-def ell_grads_fn(pb: Problem, h: Hyper) -> CVI.EllGrads:
+def ell_grads_fn(pb: Problem, h: Hyper) -> cvi.EllGrads:
     """``(mu', v) -> (E, dE/dmu', dE/dv)`` per label, without autograd (the CVI steps)."""
     edges, sigma = h.per_point(pb.rater)
     return lambda m, v: pb.likelihood.expected_log_prob_and_grads(pb.y, m + pb.mean, v,
@@ -68,7 +86,8 @@ def ell_grads_fn(pb: Problem, h: Hyper) -> CVI.EllGrads:
 
 def kernel_with_jitter(pb: Problem, ls: Tensor, s: Tensor) -> Tensor:
     """``K(X, X) + jitter I`` (the same jitter as :func:`variational.chol_kuu`)."""
-    return pb.kernel(pb.X, pb.X, ls, s) + V.JITTER * s * torch.eye(pb.X.shape[0], dtype=F64)
+    eye = torch.eye(pb.X.shape[0], dtype=F64)
+    return pb.kernel(pb.X, pb.X, ls, s) + variational.JITTER * s * eye
 
 
 def starts_for(span: np.ndarray, n_classes: int, n_restarts: int,
@@ -87,7 +106,7 @@ def starts_for(span: np.ndarray, n_classes: int, n_restarts: int,
 
 def elbo_full(pb: Problem, h: Hyper, alpha: Tensor, lam: Tensor) -> Tensor:
     """The ELBO of the full VGP at Opper and Archambeau's ``(a, lam)``."""
-    fm, fv, kl, _ = V.oa_posterior(kernel_with_jitter(pb, h.ls, h.s), alpha, lam)
+    fm, fv, kl, _ = variational.oa_posterior(kernel_with_jitter(pb, h.ls, h.s), alpha, lam)
     return ell_fn(pb, h)(fm, fv).sum() - kl
 
 
@@ -102,9 +121,9 @@ def solve_full(pb: Problem, h: Hyper, g0: Tensor | None = None, Lam0: Tensor | N
         K = kernel_with_jitter(pb, h.ls, h.s)
         g0 = torch.zeros(n, dtype=F64) if g0 is None else g0
         Lam0 = torch.zeros(n, dtype=F64) if Lam0 is None else Lam0
-        g, Lam, _ = CVI.solve_sites(ell_grads_fn(pb, h), CVI.full_posterior(K), g0, Lam0,
+        g, Lam, _ = cvi.solve_sites(ell_grads_fn(pb, h), cvi.full_posterior(K), g0, Lam0,
                                     CVI_STEPS)
-        alpha, lam = CVI.sites_to_oa(K, g, Lam)
+        alpha, lam = cvi.sites_to_oa(K, g, Lam)
     x0 = torch.cat([alpha, lam]).numpy()
     x, _ = lbfgsb(lambda x: -elbo_full(pb, h, x[:n], x[n:]), x0, None, max_iter)
     x = torch.as_tensor(x)
@@ -114,9 +133,9 @@ def solve_full(pb: Problem, h: Hyper, g0: Tensor | None = None, Lam0: Tensor | N
 def full_to_whitened(pb: Problem, h: Hyper, alpha: Tensor, lam: Tensor) -> tuple[Tensor, Tensor]:
     """``(m, S)`` of the whitened form over the training inputs, for prediction."""
     K = kernel_with_jitter(pb, h.ls, h.s)
-    mean, _, _, A = V.oa_posterior(K, alpha, lam)
+    mean, _, _, A = variational.oa_posterior(K, alpha, lam)
     cov = K - A.transpose(-1, -2) @ A  # Sigma = K - K Lam^1/2 B^-1 Lam^1/2 K
-    return V.whiten(mean, cov, V.chol_kuu(pb.X, h.ls, h.s, pb.kernel))
+    return variational.whiten(mean, cov, variational.chol_kuu(pb.X, h.ls, h.s, pb.kernel))
 
 
 # --- the sparse SVGP ------------------------------------------------------------------------
@@ -124,7 +143,7 @@ def full_to_whitened(pb: Problem, h: Hyper, alpha: Tensor, lam: Tensor) -> tuple
 
 def _sparse_parts(pb: Problem, Zu: Tensor, h: Hyper) -> tuple[Tensor, Tensor]:
     """``A = L^{-1} K(Z_u, X)`` ``(M, n)`` and ``k(x, x)`` ``(n,)`` (stationary: ``s``)."""
-    L = V.chol_kuu(Zu, h.ls, h.s, pb.kernel)
+    L = variational.chol_kuu(Zu, h.ls, h.s, pb.kernel)
     A = torch.linalg.solve_triangular(L, pb.kernel(Zu, pb.X, h.ls, h.s), upper=False)
     return A, h.s * torch.ones(pb.X.shape[0], dtype=F64)
 
@@ -134,7 +153,7 @@ def elbo_sparse(pb: Problem, Zu: Tensor, h: Hyper, m: Tensor, S: Tensor) -> Tens
     A, kdiag = _sparse_parts(pb, Zu, h)
     mean = A.transpose(-1, -2) @ m
     var = (kdiag - A.pow(2).sum(0) + (S.transpose(-1, -2) @ A).pow(2).sum(0)).clamp_min(1e-12)
-    return ell_fn(pb, h)(mean, var).sum() - V.kl_whitened(m, S)
+    return ell_fn(pb, h)(mean, var).sum() - variational.kl_whitened(m, S)
 
 
 def solve_sparse(pb: Problem, Zu: Tensor, h: Hyper, g0: Tensor | None = None,
@@ -147,9 +166,9 @@ def solve_sparse(pb: Problem, Zu: Tensor, h: Hyper, g0: Tensor | None = None,
         A, kdiag = _sparse_parts(pb, Zu, h)
         g0 = torch.zeros(n, dtype=F64) if g0 is None else g0
         Lam0 = torch.zeros(n, dtype=F64) if Lam0 is None else Lam0
-        g, Lam, _ = CVI.solve_sites(ell_grads_fn(pb, h), CVI.sparse_posterior(A, kdiag), g0, Lam0,
+        g, Lam, _ = cvi.solve_sites(ell_grads_fn(pb, h), cvi.sparse_posterior(A, kdiag), g0, Lam0,
                                     steps, tol=1e-8)
-        _, _, _, m, S = CVI.sparse_site_posterior(A, kdiag, g, Lam)
+        _, _, _, m, S = cvi.sparse_site_posterior(A, kdiag, g, Lam)
     return m, S, g, Lam
 
 
@@ -166,43 +185,60 @@ class Fitted:
     Lam: Tensor
 
 
+class Profiled:
+    """The profiled loss ``theta -> -(max_q ELBO(theta, q) + log prior(theta))`` of the flat
+    hyperparameter vector (full VGP when ``Zu`` is None, else the sparse model at ``Zu``).
+
+    Each call first moves the sites ``(g, Lam)`` ``(n,)`` towards ``q``'s optimum at ``theta``
+    (at most ``steps`` natural-gradient steps, warm-started from the previous call's sites), then
+    evaluates the ELBO there with ``q`` held: at the optimum its gradient in ``theta`` is the
+    profiled objective's (envelope theorem), so autograd through the hyperparameters only is
+    the whole gradient (``tests/test_ordinal_gp.py`` checks it against finite differences).
+    """
+
+    def __init__(self, pb: Problem, Zu: Tensor | None = None, steps: int = PROFILE_STEPS,
+                 tol: float = 1e-8) -> None:
+        n = pb.X.shape[0]
+        self.pb, self.Zu, self.steps, self.tol = pb, Zu, int(steps), float(tol)
+        self.g, self.Lam = torch.zeros(n, dtype=F64), torch.zeros(n, dtype=F64)
+
+    def __call__(self, theta: Tensor) -> Tensor:
+        pb, Zu, spec = self.pb, self.Zu, self.pb.spec
+        h = spec.unpack(theta)
+        hd = h.detached()
+        with torch.no_grad():
+            if Zu is None:
+                K = kernel_with_jitter(pb, hd.ls, hd.s)
+                post = cvi.full_posterior(K)
+            else:
+                parts = _sparse_parts(pb, Zu, hd)
+                post = cvi.sparse_posterior(*parts)
+            self.g, self.Lam, _ = cvi.solve_sites(ell_grads_fn(pb, hd), post, self.g, self.Lam,
+                                                  self.steps, tol=self.tol)
+            if Zu is None:
+                alpha, lam = cvi.sites_to_oa(K, self.g, self.Lam)
+            else:
+                _, _, _, m, S = cvi.sparse_site_posterior(*parts, self.g, self.Lam)
+        value = elbo_full(pb, h, alpha, lam) if Zu is None else elbo_sparse(pb, Zu, h, m, S)
+        return -(value + spec.log_prior(theta, pb.span))
+
+
 def fit_hyper(pb: Problem, starts: list[tuple[np.ndarray, float]], max_iter: int,
               Zu: Tensor | None = None) -> Fitted:
-    """Maximise ``max_q ELBO + log prior`` over the flat hyperparameter vector, per start
-    (full VGP when ``Zu`` is None, else the sparse model at ``Zu``); the lowest loss wins."""
-    n = pb.X.shape[0]
+    """Minimise the :class:`Profiled` loss over the flat hyperparameter vector by L-BFGS-B,
+    once per start (full VGP when ``Zu`` is None, else the sparse model at ``Zu``); the lowest
+    loss wins."""
     spec = pb.spec
     bounds = spec.bounds(pb.span)
     best: Fitted | None = None
     for log_ls, log_s in starts:
-        sites = {"g": torch.zeros(n, dtype=F64), "Lam": torch.zeros(n, dtype=F64)}
-
-        def profiled(theta: Tensor, sites: dict[str, Tensor] = sites) -> Tensor:
-            h = spec.unpack(theta)
-            hd = h.detached()
-            with torch.no_grad():
-                if Zu is None:
-                    K = kernel_with_jitter(pb, hd.ls, hd.s)
-                    post = CVI.full_posterior(K)
-                else:
-                    post = CVI.sparse_posterior(*_sparse_parts(pb, Zu, hd))
-                sites["g"], sites["Lam"], _ = CVI.solve_sites(
-                    ell_grads_fn(pb, hd), post, sites["g"], sites["Lam"], PROFILE_STEPS, tol=1e-8)
-                if Zu is None:
-                    alpha, lam = CVI.sites_to_oa(K, sites["g"], sites["Lam"])
-                else:
-                    _, _, _, m, S = CVI.sparse_site_posterior(*_sparse_parts(pb, Zu, hd),
-                                                              sites["g"], sites["Lam"])
-            value = (elbo_full(pb, h, alpha, lam) if Zu is None
-                     else elbo_sparse(pb, Zu, h, m, S))
-            return -(value + spec.log_prior(theta, pb.span))
-
+        profiled = Profiled(pb, Zu)
         x0 = np.clip(spec.initial(log_ls, log_s), [b[0] for b in bounds],
                      [b[1] for b in bounds])
         x, f = lbfgsb(profiled, x0, bounds, max_iter)
         if best is None or f < best.loss:
             h = spec.unpack(torch.as_tensor(x)).detached()
-            best = Fitted(h, f, sites["g"].clone(), sites["Lam"].clone())
+            best = Fitted(h, f, profiled.g.clone(), profiled.Lam.clone())
     assert best is not None  # starts is never empty
     return best
 

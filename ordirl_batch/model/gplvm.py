@@ -203,7 +203,8 @@ class GPLVM:
             sq = (Y - Ks @ self._alpha).pow(2).sum(1)  # (m,)
             return (0.5 * sq / self._noise + 0.5 * Z.pow(2).sum(1)).sum()
 
-        x, _ = lbfgsb(loss, z0, None, max_iter)
+        with single_thread():  # lbfgsb leaves the thread setting to its callers
+            x, _ = lbfgsb(loss, z0, None, max_iter)
         return x.reshape(m, q)
 
     def reconstruction_rmse(self, W: np.ndarray) -> float:

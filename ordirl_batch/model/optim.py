@@ -1,4 +1,5 @@
-"""L-BFGS-B (scipy) over a flat float64 vector, with the gradient from torch autograd."""
+"""L-BFGS-B (scipy) over a flat float64 vector, with the gradient from torch autograd; the
+thread setting the models' fits run under (:func:`threads`)."""
 
 from __future__ import annotations
 
@@ -8,23 +9,37 @@ from collections.abc import Callable, Iterator, Sequence
 import numpy as np
 import torch
 from scipy.optimize import minimize
+from threadpoolctl import threadpool_limits
 from torch import Tensor
 
 
 @contextlib.contextmanager
-def single_thread() -> Iterator[None]:
-    """Run torch on one thread inside the block, then restore the caller's setting.
+def threads(n: int) -> Iterator[None]:
+    """Run torch's intra-op pool and the BLAS of numpy/scipy (L-BFGS-B's) on ``n`` threads inside
+    the block, then restore the caller's settings.
 
-    The reward model's matrices are tiny (tens to a few hundred rows): intra-op threads only add
-    synchronisation, and on a shared 2-core machine they make each L-BFGS step several times
-    slower. Numerics are unchanged.
+    Why the models set them at all: their matrices are tiny (tens to a few hundred rows), where
+    extra threads only add synchronisation. On a loaded machine every wake-up of an idle BLAS
+    thread waits for a time slice: with scipy's OpenBLAS at 2 threads a 20-label fit took twice
+    as long (0.75 s against 0.35 s, median of 6, load 7). So the fits default to one thread
+    (``OrdinalGP``'s ``num_threads``). Both settings are process-wide, so they are restored on
+    exit (no state leaks into the caller, ``tests/test_ordinal_gp.py``); fitting from several
+    Python threads at once is not supported. The numerics do not depend on them (same test).
     """
+    if int(n) < 1:
+        raise ValueError(f"num_threads must be >= 1, got {n!r}")
     before = torch.get_num_threads()
-    torch.set_num_threads(1)
+    torch.set_num_threads(int(n))
     try:
-        yield
+        with threadpool_limits(limits=int(n), user_api="blas"):
+            yield
     finally:
         torch.set_num_threads(before)
+
+
+def single_thread() -> contextlib.AbstractContextManager[None]:
+    """:func:`threads` with one thread (the GPLVM's fits)."""
+    return threads(1)
 
 
 def lbfgsb(
@@ -57,16 +72,15 @@ def lbfgsb(
             best["x"], best["f"] = x.copy(), f
         return f, g
 
-    with single_thread():
-        if max_iter > 0:
-            minimize(
-                fun,
-                best["x"],
-                jac=True,
-                method="L-BFGS-B",
-                bounds=bounds,
-                options={"maxiter": int(max_iter), "gtol": gtol, "ftol": ftol, "maxcor": 20},
-            )
-        else:
-            fun(best["x"])
+    if max_iter > 0:
+        minimize(
+            fun,
+            best["x"],
+            jac=True,
+            method="L-BFGS-B",
+            bounds=bounds,
+            options={"maxiter": int(max_iter), "gtol": gtol, "ftol": ftol, "maxcor": 20},
+        )
+    else:
+        fun(best["x"])
     return best["x"], float(best["f"])

@@ -25,17 +25,16 @@ import torch
 from torch import Tensor
 
 from ordirl_batch.errors import InputDataError, ModelError
-from ordirl_batch.model import cvi as CVI
-from ordirl_batch.model import fitting as FT
-from ordirl_batch.model import variational as V
+from ordirl_batch.model import cvi, fitting, variational
 from ordirl_batch.model.data import check_hyperparameters, check_raters, check_X, check_xy
 from ordirl_batch.model.kernel import DEFAULT_KERNEL, get_kernel
 from ordirl_batch.model.likelihood import Gauss, OrdinalLikelihood
-from ordirl_batch.model.optim import single_thread
+from ordirl_batch.model.optim import threads
 from ordirl_batch.model.params import PAPER_SIGMA, Hyper, HyperSpec, fixed_hyper
 
 F64 = torch.float64
 MISLABEL_P = 0.1  # a label whose tier has a probability below this is flagged
+STATE_FORMAT = 2  # of state_dict(); 1: the variational state as kind/v1/v2 (still read)
 
 
 class OrdinalGP:
@@ -51,24 +50,32 @@ class OrdinalGP:
         priors: the tier-scale priors of ``params.py`` (False: none, a wide box only).
         kernel: ``"matern32"`` (Sec. IV), ``"matern52"`` or ``"rbf"``.
         min_rater_labels: a rater with fewer labels is treated as the population.
-        n_restarts: starts of the hyperparameter fit (the first at the paper's initialisation;
-            one for the sparse model).
+        n_restarts: starts of the hyperparameter fit (the first at the paper's initialisation,
+            the others seeded draws; one for the sparse model). Default one: on the 48 tuning
+            instances of ``benchmarks/fit.py`` (seeds 0-5) two and three starts reached the
+            paper start's optimum in 47 and 46, with no better held-out figures
+            (``benchmarks/fit_restarts.py``), at 2.3x and 3x the time.
         max_iter: L-BFGS-B iterations per start.
         max_full: largest training set fitted as a full VGP; above it, sparse SVGP.
         n_inducing: inducing inputs of the sparse model.
         condition_max_iter: iterations of :meth:`condition_on`.
         num_quadrature: Gauss-Hermite nodes of the expected log-likelihood.
+        num_threads: threads of torch and of the BLAS inside ``fit`` and ``condition_on`` (the
+            caller's settings are restored afterwards; results do not depend on them,
+            :func:`optim.threads`).
     """
 
     def __init__(self, n_classes: int, sigma: float | None = None, seed: int = 0, *,
                  hyperparameters: dict[str, Any] | None = None, learn_thresholds: bool = True,
                  priors: bool = True, kernel: str = DEFAULT_KERNEL, min_rater_labels: int = 5,
-                 n_restarts: int = 2, max_iter: int = 200, max_full: int = 300,
+                 n_restarts: int = 1, max_iter: int = 200, max_full: int = 300,
                  n_inducing: int = 100, condition_max_iter: int = 50,
-                 num_quadrature: int = 20) -> None:
+                 num_quadrature: int = 20, num_threads: int = 1) -> None:
         if sigma is not None and not (math.isfinite(sigma) and sigma > 0):
             raise InputDataError(f"OrdinalGP: sigma must be a positive number or None (learnt), "
                                  f"got {sigma!r}")
+        if int(num_threads) < 1:
+            raise InputDataError(f"OrdinalGP: num_threads must be >= 1, got {num_threads!r}")
         if hyperparameters is not None:
             kernel = str(hyperparameters.get("kernel", kernel))
         self.kernel_name, self._kernel = kernel, get_kernel(kernel)
@@ -82,6 +89,7 @@ class OrdinalGP:
         self.n_restarts, self.max_iter = max(1, int(n_restarts)), int(max_iter)
         self.max_full, self.n_inducing = int(max_full), int(n_inducing)
         self.condition_max_iter, self.num_quadrature = int(condition_max_iter), int(num_quadrature)
+        self.num_threads = int(num_threads)
         self.elbo: float | None = None
         self._fitted = False
 
@@ -96,7 +104,7 @@ class OrdinalGP:
                     kernel=self.kernel_name, min_rater_labels=self.min_rater_labels,
                     n_restarts=self.n_restarts, max_iter=self.max_iter, max_full=self.max_full,
                     n_inducing=self.n_inducing, condition_max_iter=self.condition_max_iter,
-                    num_quadrature=self.num_quadrature)
+                    num_quadrature=self.num_quadrature, num_threads=self.num_threads)
 
     # --- what was learnt ----------
 
@@ -135,7 +143,7 @@ class OrdinalGP:
     def sparse(self) -> bool:
         """True when fitted with inducing inputs (more than ``max_full`` labels)."""
         self._require_fit()
-        return self._kind == "sparse"
+        return isinstance(self._q, fitting.SparseQ)
 
     @property
     def n_train(self) -> int:
@@ -145,18 +153,18 @@ class OrdinalGP:
     # --- fitting ----------
 
     def _problem(self, X: np.ndarray, y: np.ndarray, rater: np.ndarray, mean: float,
-                 spec: HyperSpec, span: np.ndarray | None = None) -> FT.Problem:
+                 spec: HyperSpec, span: np.ndarray | None = None) -> fitting.Problem:
         if span is None:
             span = X.max(0) - X.min(0)
             span = np.where(span > 0, span, 1.0)
-        return FT.Problem(torch.as_tensor(X, dtype=F64), torch.as_tensor(y, dtype=torch.int64),
+        return fitting.Problem(torch.as_tensor(X, dtype=F64), torch.as_tensor(y, dtype=torch.int64),
                           torch.as_tensor(rater, dtype=torch.int64), self.likelihood,
                           float(mean), span, self._kernel, spec)
 
     def fit(self, X: np.ndarray, y: np.ndarray, raters: Any = None) -> OrdinalGP:
         """Fit to ``X`` ``(n, d)`` and integer tiers ``y`` ``(n,)``; ``raters``: ``n`` names
         (strings; None for unknown). Returns ``self``."""
-        with single_thread():
+        with threads(self.num_threads):
             return self._fit(X, y, raters)
 
     def _fit(self, X: np.ndarray, y: np.ndarray, raters: Any) -> OrdinalGP:
@@ -176,7 +184,7 @@ class OrdinalGP:
         index = {r: i for i, r in enumerate(modelled)}
         rater = np.array([index.get(r, -1) if r is not None else -1 for r in names], np.int64)
         sparse = n > self.max_full
-        Zu = (torch.as_tensor(FT.inducing_inputs(X, min(self.n_inducing, n), rng), dtype=F64)
+        Zu = (torch.as_tensor(fitting.inducing_inputs(X, min(self.n_inducing, n), rng), dtype=F64)
               if sparse else None)
         if self.fixed is not None:
             spec = HyperSpec(d, C, len(modelled), v["sigma"], False, False)
@@ -191,40 +199,40 @@ class OrdinalGP:
                              self.priors)
             pb = self._problem(X, y, rater, 0.5 * (C - 1), spec)
             # Above max_full labels the data pin the hyperparameters down: one start.
-            starts = FT.starts_for(pb.span, C, 1 if sparse else self.n_restarts, rng)
-            best = FT.fit_hyper(pb, starts, self.max_iter, Zu)
+            starts = fitting.starts_for(pb.span, C, 1 if sparse else self.n_restarts, rng)
+            best = fitting.fit_hyper(pb, starts, self.max_iter, Zu)
             h, g, Lam = best.h, best.g, best.Lam
         self._rater_names, self._rater_counts = modelled, dict(counts)
         if sparse:
-            _, _, g, Lam = FT.solve_sparse(pb, Zu, h, g, Lam)
-            self._set_state(pb, "sparse", h, g, Lam, Zu)
+            _, _, g, Lam = fitting.solve_sparse(pb, Zu, h, g, Lam)
+            self._set_state(pb, h, fitting.SparseQ(g, Lam, Zu))
         else:
-            alpha, lam = FT.solve_full(pb, h, g, Lam, max_iter=self.max_iter)
-            self._set_state(pb, "full", h, alpha, lam, pb.X)
+            alpha, lam = fitting.solve_full(pb, h, g, Lam, max_iter=self.max_iter)
+            self._set_state(pb, h, fitting.FullQ(alpha, lam))
         return self
 
-    def _set_state(self, pb: FT.Problem, kind: str, h: Hyper, v1: Any, v2: Any,
-                   Zu: Any) -> None:
-        """Store the fit: ``(v1, v2)`` are Opper and Archambeau's ``(a, lam)`` (``"full"``) or
-        the sites ``(g, Lam)`` (``"sparse"``); the whitened form is derived for prediction."""
-        self._pb, self._kind, self._h = pb, kind, h.detached()
-        self._v1, self._v2 = torch.as_tensor(v1, dtype=F64), torch.as_tensor(v2, dtype=F64)
-        self._Zu = torch.as_tensor(Zu, dtype=F64)
+    def _set_state(self, pb: fitting.Problem, h: Hyper, q: fitting.FullQ | fitting.SparseQ
+                   ) -> None:
+        """Store the fit (``q``: the full VGP's or the sparse model's variational state); the
+        whitened form at the inducing inputs (the training inputs of the full VGP) is derived
+        for prediction."""
+        self._pb, self._q, self._h = pb, q, h.detached()
+        self._Zu = q.Zu if isinstance(q, fitting.SparseQ) else pb.X
         h = self._h
         # The likelihood object carries the population's learnt values, so that code reading
         # ``model.likelihood`` (the view, the acquisition) sees the fitted noise and edges.
         self.likelihood.sigma = float(h.sigma)
         self.likelihood.edges = h.edges.clone()
         with torch.no_grad():
-            self._L = V.chol_kuu(self._Zu, h.ls, h.s, self._kernel)
-            if kind == "full":
-                self._q_mu, self._q_sqrt = FT.full_to_whitened(pb, h, self._v1, self._v2)
-                self.elbo = float(FT.elbo_full(pb, h, self._v1, self._v2))
+            self._L = variational.chol_kuu(self._Zu, h.ls, h.s, self._kernel)
+            if isinstance(q, fitting.FullQ):
+                self._q_mu, self._q_sqrt = fitting.full_to_whitened(pb, h, q.alpha, q.lam)
+                self.elbo = float(fitting.elbo_full(pb, h, q.alpha, q.lam))
             else:
-                A, kdiag = FT._sparse_parts(pb, self._Zu, h)
-                _, _, _, self._q_mu, self._q_sqrt = CVI.sparse_site_posterior(
-                    A, kdiag, self._v1, self._v2)
-                self.elbo = float(FT.elbo_sparse(pb, self._Zu, h, self._q_mu, self._q_sqrt))
+                A, kdiag = fitting._sparse_parts(pb, self._Zu, h)
+                _, _, _, self._q_mu, self._q_sqrt = cvi.sparse_site_posterior(
+                    A, kdiag, q.g, q.Lam)
+                self.elbo = float(fitting.elbo_sparse(pb, self._Zu, h, self._q_mu, self._q_sqrt))
         self._fitted = True
 
     # --- the kriging believer ----------
@@ -239,7 +247,7 @@ class OrdinalGP:
         with a zero site, which is this model's predictive distribution there. The sparse model
         keeps its inducing inputs.
         """
-        with single_thread():
+        with threads(self.num_threads):
             return self._condition_on(X_new, y_new, max_iter)
 
     def _condition_on(self, X_new: np.ndarray, y_new: np.ndarray,
@@ -256,17 +264,18 @@ class OrdinalGP:
         budget = self.condition_max_iter if max_iter is None else int(max_iter)
         zeros = torch.zeros(m, dtype=F64)
         new._rater_names, new._rater_counts = self._rater_names, self._rater_counts
-        if self._kind == "full":
+        q = self._q
+        if isinstance(q, fitting.FullQ):
             with torch.no_grad():
-                K_old = FT.kernel_with_jitter(self._pb, self._h.ls, self._h.s)
-                g, Lam = CVI.oa_to_sites(K_old, self._v1, self._v2)
-            alpha, lam = FT.solve_full(pb, self._h, torch.cat([g, zeros]),
+                K_old = fitting.kernel_with_jitter(self._pb, self._h.ls, self._h.s)
+                g, Lam = cvi.oa_to_sites(K_old, q.alpha, q.lam)
+            alpha, lam = fitting.solve_full(pb, self._h, torch.cat([g, zeros]),
                                        torch.cat([Lam, zeros]), budget)
-            new._set_state(pb, "full", self._h, alpha, lam, X)
+            new._set_state(pb, self._h, fitting.FullQ(alpha, lam))
             return new
-        _, _, g, Lam = FT.solve_sparse(pb, self._Zu, self._h, torch.cat([self._v1, zeros]),
-                                       torch.cat([self._v2, zeros]), max(budget, 1))
-        new._set_state(pb, "sparse", self._h, g, Lam, self._Zu)
+        _, _, g, Lam = fitting.solve_sparse(pb, q.Zu, self._h, torch.cat([q.g, zeros]),
+                                            torch.cat([q.Lam, zeros]), max(budget, 1))
+        new._set_state(pb, self._h, fitting.SparseQ(g, Lam, q.Zu))
         return new
 
     def _like_me(self) -> OrdinalGP:
@@ -288,8 +297,8 @@ class OrdinalGP:
                 f"posterior_torch: Z must be a float64 tensor of shape (m, {d}), "
                 f"got {getattr(Z, 'dtype', type(Z))} {tuple(getattr(Z, 'shape', ()))}"
             )
-        mean, var = V.marginals(Z, self._Zu, self._L, self._q_mu, self._q_sqrt, self._h.ls,
-                                self._h.s, self._kernel)
+        mean, var = variational.marginals(Z, self._Zu, self._L, self._q_mu, self._q_sqrt,
+                                          self._h.ls, self._h.s, self._kernel)
         return mean + self._pb.mean, var
 
     def predict(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -364,7 +373,7 @@ class OrdinalGP:
             v_ = var.detach().requires_grad_(True)
             gm, gv = torch.autograd.grad(ell(m_, v_).sum(), (m_, v_))
         with torch.no_grad():
-            cm, cv = CVI.cavity(mean, var, gm, gv)
+            cm, cv = cvi.cavity(mean, var, gm, gv)
             loo = self.likelihood.log_marginal(pb.y, Gauss(cm, cv), edges=edges, sigma=sigma)
         p = logp.exp().numpy()
         y = pb.y.numpy()
@@ -380,18 +389,27 @@ class OrdinalGP:
     # --- state ----------
 
     def state_dict(self) -> dict[str, Any]:
-        """Everything needed to rebuild the fitted model (tensors and plain values only)."""
+        """Everything needed to rebuild the fitted model (tensors and plain values only).
+
+        Format :data:`STATE_FORMAT`: the variational state under ``"full"`` (``{"alpha",
+        "lam"}``) or ``"sparse"`` (``{"g", "Lam", "Zu"}``), see :class:`fitting.FullQ` and
+        :class:`fitting.SparseQ`."""
         self._require_fit()
-        return {"n_classes": self.n_classes, "sigma": self.sigma_fixed, "seed": self.seed,
-                "options": self._options(), "hyperparameters": self.hyperparameters,
-                "kind": self._kind, "span": self._pb.span.tolist(), "X": self._pb.X.clone(),
-                "y": self._pb.y.clone(), "rater": self._pb.rater.clone(),
-                "rater_counts": dict(self._rater_counts), "Zu": self._Zu.clone(),
-                "v1": self._v1.clone(), "v2": self._v2.clone(), "elbo": self.elbo}
+        q = self._q
+        post = ({"full": {"alpha": q.alpha.clone(), "lam": q.lam.clone()}}
+                if isinstance(q, fitting.FullQ) else
+                {"sparse": {"g": q.g.clone(), "Lam": q.Lam.clone(), "Zu": q.Zu.clone()}})
+        return {"format": STATE_FORMAT, "n_classes": self.n_classes, "sigma": self.sigma_fixed,
+                "seed": self.seed, "options": self._options(),
+                "hyperparameters": self.hyperparameters, "span": self._pb.span.tolist(),
+                "X": self._pb.X.clone(), "y": self._pb.y.clone(),
+                "rater": self._pb.rater.clone(), "rater_counts": dict(self._rater_counts),
+                **post, "elbo": self.elbo}
 
     @classmethod
     def from_state_dict(cls, state: dict[str, Any]) -> OrdinalGP:
-        """The fitted model saved by :meth:`state_dict` (predictions are identical)."""
+        """The fitted model saved by :meth:`state_dict` (predictions are identical); the
+        format-1 dicts of earlier versions load too."""
         gp = cls(state["n_classes"], state["sigma"], state["seed"], **state["options"])
         hp = state["hyperparameters"]
         gp.fixed = dict(hp)
@@ -405,6 +423,27 @@ class OrdinalGP:
                         np.array([v["raters"][r][0] for r in names]),
                         np.array([v["raters"][r][1] for r in names]))
         gp._rater_names, gp._rater_counts = names, dict(state["rater_counts"])
-        gp._set_state(pb, state["kind"], h, state["v1"], state["v2"], state["Zu"])
+        gp._set_state(pb, h, _variational_state(state))
         return gp
+
+
+def _variational_state(state: dict[str, Any]) -> fitting.FullQ | fitting.SparseQ:
+    """The :class:`fitting.FullQ` or :class:`fitting.SparseQ` of a state dict. Format 1 (no
+    ``"format"`` key) stored it as ``kind`` and two tensors ``v1``, ``v2`` whose meaning
+    depended on ``kind``: ``(alpha, lam)`` for ``"full"``, ``(g, Lam)`` with ``Zu`` for
+    ``"sparse"``."""
+    t = lambda a: torch.as_tensor(a, dtype=F64)  # noqa: E731
+    fmt = state.get("format", 1)
+    if fmt == 1:
+        if state["kind"] == "full":
+            return fitting.FullQ(t(state["v1"]), t(state["v2"]))
+        return fitting.SparseQ(t(state["v1"]), t(state["v2"]), t(state["Zu"]))
+    if fmt != STATE_FORMAT:
+        raise ValueError(f"reward state format {fmt!r} is not one this version reads "
+                         f"(1, {STATE_FORMAT}); upgrade ordirl-batch")
+    if "full" in state:
+        q = state["full"]
+        return fitting.FullQ(t(q["alpha"]), t(q["lam"]))
+    q = state["sparse"]
+    return fitting.SparseQ(t(q["g"]), t(q["Lam"]), t(q["Zu"]))
 

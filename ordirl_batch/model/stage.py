@@ -40,7 +40,7 @@ class FitConfig:
     latent_dim: int | None = None
     seed: int = 0
     sigma: float | None = None
-    n_restarts: int = 2
+    n_restarts: int = 1
     max_iter: int = 200
     gplvm_max_iter: int = 300
     k_folds: int = 5
