@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import csv
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -34,6 +36,31 @@ def test_forward_kinematics_inverts_ik_and_gives_unit_quaternions():
     assert np.abs(fk[:, :3] - poses[:, :3]).max() < 0.01
     # Same orientation up to the quaternion's sign.
     assert np.abs(np.abs((fk[:, 3:] * poses[:, 3:]).sum(axis=1)) - 1).max() < 1e-3
+
+
+_STDERR_PROBE = """
+import os, sys
+os.write(2, b"before\\n")
+import ordirl_batch.sim.arm as arm
+assert "pybullet" not in sys.modules, "importing sim.arm imported pybullet"
+os.write(2, b"after import\\n")
+sys.stderr.write("python buffered\\n")  # flushed before fd 2 is pointed away, not lost
+with arm.Arm() as a:
+    os.write(2, b"after Arm\\n")
+    print("q" if a.fk(arm.HOME_Q[None]).shape == (1, 7) else "x")
+os.write(2, b"end\\n")
+"""
+
+
+def test_importing_the_arm_leaves_stderr_alone_and_the_build_time_line_stays_hidden():
+    """A fresh interpreter: importing ``sim.arm`` does not import pybullet; fd 2 before, after
+    the import and after the first ``Arm()`` (which imports pybullet) reaches the same pipe, with
+    nothing lost and nothing added (pybullet's C-level "build time" line stays hidden)."""
+    res = subprocess.run([sys.executable, "-c", _STDERR_PROBE], capture_output=True, text=True,
+                         timeout=120)
+    assert res.returncode == 0, res.stderr
+    assert res.stdout == "q\n"
+    assert res.stderr == "before\nafter import\npython buffered\nafter Arm\nend\n"
 
 
 def test_playback_is_recorded_at_100hz_tracks_the_command_and_is_deterministic():

@@ -12,10 +12,14 @@ physics rate (``SIM_RATE_HZ``), tracked by pybullet's joint position motors with
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import functools
 import os
+import sys
+from collections.abc import Iterator
 from pathlib import Path
+from types import ModuleType
 
 import numpy as np
 import pybullet_data
@@ -23,22 +27,30 @@ import pybullet_data
 from ordirl_batch.errors import InputDataError
 
 
-def _import_pybullet_quietly():
-    """Import pybullet without its "pybullet build time" line (a C printf to stderr at import)."""
+@contextlib.contextmanager
+def _fd2_to_devnull() -> Iterator[None]:
+    """File descriptor 2 points at /dev/null inside the block and is restored on leaving it
+    (C-level ``printf`` to stderr included; Python's own stderr is flushed first)."""
+    sys.stderr.flush()
     saved, devnull = os.dup(2), os.open(os.devnull, os.O_WRONLY)
     try:
         os.dup2(devnull, 2)
-        import pybullet
-
-        ctypes.CDLL(None).fflush(None)
+        yield
     finally:
+        ctypes.CDLL(None).fflush(None)
         os.dup2(saved, 2)
         os.close(saved)
         os.close(devnull)
+
+
+@functools.cache
+def _pybullet() -> ModuleType:
+    """pybullet, imported on first use (the first :class:`Arm`) without its "pybullet build time"
+    line, a C printf to stderr at import: importing this module changes no process state."""
+    with _fd2_to_devnull():
+        import pybullet
     return pybullet
 
-
-p = _import_pybullet_quietly()
 
 ARM_URDF = Path(pybullet_data.getDataPath()) / "kuka_iiwa" / "model.urdf"
 TABLE_URDF = Path(pybullet_data.getDataPath()) / "table" / "table.urdf"
@@ -67,6 +79,7 @@ class Arm:
     """
 
     def __init__(self) -> None:
+        self._p = p = _pybullet()
         self._c = p.connect(p.DIRECT)
         p.setGravity(0, 0, -9.81, physicsClientId=self._c)
         p.setTimeStep(1.0 / SIM_RATE_HZ, physicsClientId=self._c)
@@ -86,8 +99,8 @@ class Arm:
 
     # --- lifecycle -------------------------------------------------------------------------------
     def close(self) -> None:
-        if self._c is not None and p.isConnected(self._c):
-            p.disconnect(self._c)
+        if self._c is not None and self._p.isConnected(self._c):
+            self._p.disconnect(self._c)
         self._c = None
 
     def __enter__(self) -> Arm:
@@ -99,10 +112,10 @@ class Arm:
     # --- kinematics ------------------------------------------------------------------------------
     def _set(self, q: np.ndarray) -> None:
         for j in range(7):
-            p.resetJointState(self.robot, j, float(q[j]), 0.0, physicsClientId=self._c)
+            self._p.resetJointState(self.robot, j, float(q[j]), 0.0, physicsClientId=self._c)
 
     def _ee(self) -> np.ndarray:
-        s = p.getLinkState(self.robot, EE_LINK, computeForwardKinematics=True,
+        s = self._p.getLinkState(self.robot, EE_LINK, computeForwardKinematics=True,
                            physicsClientId=self._c)
         return np.array([*s[4], *s[5]], dtype=np.float64)
 
@@ -132,7 +145,7 @@ class Arm:
         ranges = (self.upper - self.lower).tolist()
         for i, pose in enumerate(poses):
             self._set(prev)
-            sol = p.calculateInverseKinematics(
+            sol = self._p.calculateInverseKinematics(
                 self.robot, EE_LINK, pose[:3].tolist(), pose[3:].tolist(),
                 lowerLimits=self.lower.tolist(), upperLimits=self.upper.tolist(),
                 jointRanges=ranges, restPoses=HOME_Q.tolist(), maxNumIterations=200,
@@ -169,16 +182,16 @@ class Arm:
         joints = list(range(7))
         rec_t, rec_q, rec_pose = [], [], []
         for k in range(n_sim):
-            p.setJointMotorControlArray(
-                self.robot, joints, p.POSITION_CONTROL, targetPositions=target[k].tolist(),
+            self._p.setJointMotorControlArray(
+                self.robot, joints, self._p.POSITION_CONTROL, targetPositions=target[k].tolist(),
                 forces=[MOTOR_FORCE] * 7, positionGains=[POSITION_GAIN] * 7,
                 velocityGains=[VELOCITY_GAIN] * 7, physicsClientId=self._c)
             if k % stride == 0:
-                states = p.getJointStates(self.robot, joints, physicsClientId=self._c)
+                states = self._p.getJointStates(self.robot, joints, physicsClientId=self._c)
                 rec_t.append(t_sim[k])
                 rec_q.append([s[0] for s in states])
                 rec_pose.append(self._ee())
-            p.stepSimulation(physicsClientId=self._c)
+            self._p.stepSimulation(physicsClientId=self._c)
         return np.array(rec_t), np.array(rec_q), np.array(rec_pose)
 
 
@@ -188,7 +201,7 @@ def down_quaternion(yaw: float = 0.0) -> np.ndarray:
     ``yaw = 0`` is the flange orientation of ``HOME_Q`` (a half turn about y), so that joint 7
     stays near the middle of its range.
     """
-    return np.array(p.getQuaternionFromEuler([np.pi, 0.0, np.pi + float(yaw)]))
+    return np.array(_pybullet().getQuaternionFromEuler([np.pi, 0.0, np.pi + float(yaw)]))
 
 
 def _check_q(q: np.ndarray) -> np.ndarray:
