@@ -230,6 +230,7 @@ def plot(summary: dict, family: str, out_dir: Path, iterations: int) -> Path:
     return save_figure(fig, out_dir, f"campaign_{family}")
 
 
+@setup_numerics
 def main(argv: Sequence[str] | None = None) -> dict:
     args = parse_args(__doc__.splitlines()[0], default_seeds=10, argv=argv, extra={
         "--family": {"choices": sorted(FAMILIES), "required": True},
@@ -240,7 +241,6 @@ def main(argv: Sequence[str] | None = None) -> dict:
         "--default-mode": {"default": "exploit", "help": "the mode the targets are checked for"},
         "--name": {"default": None, "help": "results file stem (default campaign_<family>)"},
     })
-    setup_numerics()
     methods = [m for m in args.methods.split(",") if m]
     iterations = 2 if args.quick else args.iterations
     seeds = range(args.first_seed, args.first_seed + args.seeds)

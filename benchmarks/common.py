@@ -5,15 +5,20 @@ is importable (``benchmarks.paper_iv_x.main(argv)``) for the smoke tests."""
 from __future__ import annotations
 
 import argparse
+import contextlib
+import functools
 import json
 import os
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, ParamSpec, TypeVar
 
 import numpy as np
+
+P = ParamSpec("P")
+R = TypeVar("R")
 
 RESULTS_DIR = Path(__file__).resolve().parent / "results"
 
@@ -36,14 +41,33 @@ def parse_args(description: str, default_seeds: int, argv: Sequence[str] | None 
     return args
 
 
-def setup_numerics() -> None:
-    """One torch thread: the matrices are small and the machine has 2 shared cores.
+@contextlib.contextmanager
+def torch_threads(n: int) -> Iterator[None]:
+    """torch's intra-op thread count is ``n`` inside the block and what it was after it.
 
     No default dtype is set: the GP code is float64 by construction, whatever the default.
     """
     import torch
 
-    torch.set_num_threads(1)
+    before = torch.get_num_threads()
+    torch.set_num_threads(int(n))
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
+
+
+def setup_numerics(main: Callable[P, R]) -> Callable[P, R]:
+    """Decorator of a benchmark's ``main``: one torch thread while it runs (the matrices are small
+    and the machine has 2 shared cores), restored after, so importing a benchmark or calling its
+    ``main`` from the test suite leaves the process's setting alone."""
+
+    @functools.wraps(main)
+    def wrapped(*args: P.args, **kwargs: P.kwargs) -> R:
+        with torch_threads(1):
+            return main(*args, **kwargs)
+
+    return wrapped
 
 
 def mean_ci95(values: Sequence[float]) -> tuple[float, float]:

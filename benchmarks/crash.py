@@ -60,16 +60,12 @@ if kind == "ingest":
     from ordirl_batch.ingest.config import IngestConfig
     from ordirl_batch.ingest.stage import ingest
     ingest([step["logs"]], step["labels"], camp, IngestConfig(workers=1, progress=False), wait=60)
-elif kind == "fit":
-    import torch
+elif kind == "fit":  # one torch thread: the child's environment says OMP_NUM_THREADS=1
     from ordirl_batch.model.stage import FitConfig, fit_campaign
-    torch.set_num_threads(1)  # this child process only
     fit_campaign(camp, FitConfig(latent_dim=2, n_restarts=1, max_iter=40, gplvm_max_iter=40,
                                  k_folds=0), wait=60)
 elif kind == "propose":
-    import torch
     from ordirl_batch.propose.config import ProposeConfig
-    torch.set_num_threads(1)
     from ordirl_batch.propose.stage import propose
     propose(camp, ProposeConfig(n=3, progress=False), wait=60)
 print(f"calls={calls}")

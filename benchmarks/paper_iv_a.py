@@ -164,6 +164,7 @@ def plot(task: ProjectileTask, runs: dict, out: Path, snapshot_step: int, stem: 
     return save_figure(fig, out, f"{stem}_fig2")
 
 
+@setup_numerics
 def main(argv: Sequence[str] | None = None) -> dict:
     args = parse_args(__doc__.splitlines()[0], default_seeds=10, argv=argv, extra={
         "--refit-every": {"type": int, "default": 5, "help": "hyperparameter refit period"},
@@ -172,7 +173,6 @@ def main(argv: Sequence[str] | None = None) -> dict:
                     "help": "the lower optimal pitch (the task's default unless given)"},
         "--lambda": {"type": float, "default": DEFAULT_LAMBDA, "dest": "lambda_",
                      "help": "Eq. (8) interval width"}})
-    setup_numerics()
     name = "paper_iv_a" + ("" if args.alpha == ProjectileTask.alpha else f"_alpha{args.alpha}")
     name += "_quick" if args.quick else ""
     task = ProjectileTask(alpha=args.alpha, n_tiers=3)

@@ -194,13 +194,13 @@ def plot(res: dict, out: Path, stem: str) -> list[Path]:
     return paths
 
 
+@setup_numerics
 def main(argv: Sequence[str] | None = None) -> dict:
     args = parse_args(__doc__.splitlines()[0], default_seeds=3, argv=argv, extra={
         "--refit-every": {"type": int, "default": 5, "help": "hyperparameter refit period"},
         "--latent-dim": {"type": int, "default": 2, "help": "GPLVM latent dimension"},
         "--lambda": {"type": float, "default": DEFAULT_LAMBDA, "dest": "lambda_",
                      "help": "Eq. (8) interval width"}})
-    setup_numerics()
     name = "paper_iv_b" + ("_quick" if args.quick else "")
     t0 = time.perf_counter()
     res = run(args)

@@ -142,11 +142,11 @@ def plot(res: dict, out: Path, stem: str) -> list[Path]:
     return paths
 
 
+@setup_numerics
 def main(argv: Sequence[str] | None = None) -> dict:
     args = parse_args(__doc__.splitlines()[0], default_seeds=10, argv=argv, extra={
         "--alpha": {"type": float, "default": ProjectileTask.alpha,
                     "help": "the lower optimal pitch (the task's default unless given)"}})
-    setup_numerics()
     name = "paper_iv_d" + ("" if args.alpha == ProjectileTask.alpha else f"_alpha{args.alpha}")
     name += "_quick" if args.quick else ""
     t0 = time.perf_counter()

@@ -48,11 +48,11 @@ def one_run(seed: int, iterations: int, work: Path, quick: bool, mode: str = "ex
             "elapsed_s": time.perf_counter() - t0}
 
 
+@setup_numerics
 def main(argv: Sequence[str] | None = None) -> dict:
     args = parse_args(__doc__.splitlines()[0], default_seeds=10, argv=argv,
                       extra={"--iterations": {"type": int, "default": 4},
                              "--mode": {"default": "exploit", "help": "propose mode"}})
-    setup_numerics()
     iterations = 1 if args.quick else args.iterations
     runs = []
     with tempfile.TemporaryDirectory(prefix="ordirl_robot_") as tmp:

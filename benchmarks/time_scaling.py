@@ -110,11 +110,11 @@ def one_run(seed: int, work: Path, quick: bool, mode: str = "exploit") -> dict:
             "elapsed_s": time.perf_counter() - t0}
 
 
+@setup_numerics
 def main(argv: Sequence[str] | None = None) -> dict:
     args = parse_args(__doc__.splitlines()[0], default_seeds=10, argv=argv,
                       extra={"--mode": {"default": "exploit", "choices": ["exploit", "explore"],
                                         "help": "the demo campaign's mode (ordirl demo --mode)"}})
-    setup_numerics()
     runs = []
     with tempfile.TemporaryDirectory(prefix="ordirl_scaling_") as tmp:
         for seed in range(args.seeds):

@@ -9,7 +9,15 @@ from benchmarks import paper_iv_a, paper_iv_d
 
 
 def test_iv_d_quick_writes_table_json_and_figures(tmp_path, capsys):
-    res = paper_iv_d.main(["--quick", "--seeds", "1", "--out", str(tmp_path)])
+    import torch
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(3)
+    try:
+        res = paper_iv_d.main(["--quick", "--seeds", "1", "--out", str(tmp_path)])
+        assert torch.get_num_threads() == 3  # main ran on one thread and restored the setting
+    finally:
+        torch.set_num_threads(before)
     saved = json.loads((tmp_path / "paper_iv_d_quick.json").read_text())
     assert saved["noise_var"] == [0.0, 0.25]
     assert {p for p in saved["plots"]} == {"paper_iv_d_quick_fig6.png", "paper_iv_d_quick_fig7.png"}

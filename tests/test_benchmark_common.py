@@ -1,0 +1,68 @@
+"""``benchmarks/common.py``: a benchmark's thread setting is scoped to its ``main``."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import pytest
+import torch
+
+from benchmarks.common import setup_numerics, torch_threads
+
+
+@pytest.fixture
+def three_threads():
+    """torch at 3 threads (not the machine's default, not 1) for the test, then as before."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(3)
+    yield
+    torch.set_num_threads(before)
+
+
+def test_a_decorated_main_runs_on_one_thread_and_restores_the_setting(three_threads):
+    seen = []
+
+    @setup_numerics
+    def main(x: int) -> int:
+        seen.append(torch.get_num_threads())
+        return x + 1
+
+    assert main(1) == 2 and seen == [1] and torch.get_num_threads() == 3
+
+    @setup_numerics
+    def failing() -> None:
+        raise ValueError("boom")
+
+    with pytest.raises(ValueError, match="boom"):
+        failing()
+    assert torch.get_num_threads() == 3
+    with torch_threads(2):
+        assert torch.get_num_threads() == 2
+    assert torch.get_num_threads() == 3
+
+
+_IMPORT_ALL = """
+import importlib, pkgutil, torch
+torch.set_num_threads(3)
+import benchmarks
+changed, imported = [], 0
+for m in sorted(pkgutil.iter_modules(benchmarks.__path__), key=lambda m: m.name):
+    try:
+        importlib.import_module("benchmarks." + m.name)
+        imported += 1
+    except ModuleNotFoundError as e:  # an optional peer (gpflow lives in its own venv)
+        assert e.name in ("gpflow", "tensorflow"), e
+    if torch.get_num_threads() != 3:
+        changed.append(m.name)
+        torch.set_num_threads(3)
+print(imported, changed)
+"""
+
+
+def test_importing_any_benchmark_module_leaves_torch_threads_alone():
+    res = subprocess.run([sys.executable, "-c", _IMPORT_ALL], capture_output=True, text=True,
+                         timeout=300)
+    assert res.returncode == 0, res.stderr
+    imported, changed = res.stdout.split(" ", 1)
+    assert int(imported) >= 15 and changed.strip() == "[]"
