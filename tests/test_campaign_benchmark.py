@@ -36,7 +36,7 @@ def test_campaign_benchmark_quick_run(tmp_path):
             np.testing.assert_array_equal(r["tiers"], expect)
     # The model's error after the batches is scored for explore and random, on the same points.
     for m in ("explore", "random"):
-        assert np.isfinite(run["methods"][m]["model_mse"]) and run["methods"][m]["model_mse"] >= 0
+        assert np.isfinite(run["methods"][m]["model_mse"])
     mean, half = saved["summary"]["elite"]["batch_mean"][0]
     assert mean == run["methods"]["elite"]["rows"][0]["batch_mean"] and half == 0.0
     assert saved["targets"]["default"] == "top"

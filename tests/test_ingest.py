@@ -115,15 +115,37 @@ def test_pose_topic_and_tiers_fixed_by_campaign(make_episode, tmp_path):
         ingest([p], None, tmp_path / "c", IngestConfig(n_tiers=4, **FAST))
 
 
-def test_dtw_alignment_and_pool_give_the_same_rows(make_logs, tmp_path):
+def test_dtw_alignment_on_a_real_two_worker_pool_equals_the_serial_path(make_logs, tmp_path,
+                                                                        monkeypatch):
+    """workers=1 runs in this process; workers=2 on a real ProcessPoolExecutor with 2 workers
+    (spied on, not replaced; the core count is raised to 2 so a 1-core machine pools too)."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    from ordirl_batch.ingest import pool
+
+    pools: list[tuple[int, int]] = []  # (max_workers, batches submitted) of every pool made
+
+    class Spy(ProcessPoolExecutor):
+        def __init__(self, max_workers, **kw):
+            super().__init__(max_workers, **kw)
+            pools.append((max_workers, 0))
+
+        def submit(self, fn, /, *args, **kwargs):
+            pools[-1] = (pools[-1][0], pools[-1][1] + 1)
+            return super().submit(fn, *args, **kwargs)
+
+    monkeypatch.setattr(pool, "ProcessPoolExecutor", Spy)
+    monkeypatch.setattr(pool.os, "cpu_count", lambda: 2)
     logs = make_logs(8)
     one = ingest([logs], logs / "labels.csv", tmp_path / "a", IngestConfig(align="dtw", **FAST))
+    assert pools == []  # the serial path: no pool
     two = ingest([logs], logs / "labels.csv", tmp_path / "b",
                  IngestConfig(align="dtw", workers=2, progress=False))
+    assert len(pools) == 1 and pools[0][0] == 2 and pools[0][1] >= 2
     assert one.n_new == two.n_new == 8
     da, db = Campaign(tmp_path / "a").read_dataset(), Campaign(tmp_path / "b").read_dataset()
     assert Campaign(tmp_path / "a").read_manifest().align == "dtw"
-    assert da.drop("source").equals(db.drop("source"))
+    assert da.height == 8 and da.equals(db)
 
 
 def test_shipped_sample_logs(sample_logs_dir, tmp_path):

@@ -146,7 +146,7 @@ def test_scan_finds_what_mcaps_reader_finds(tmp_path, compression):
             want.setdefault(ch.id, []).append(m)
     scan = scan_file(path)
     assert scan.complete and scan.metadata == {"meta": {"a": "b"}}
-    assert scan.n_chunks > 3 or compression == "unchunked"
+    assert scan.n_chunks == 0 if compression == "unchunked" else scan.n_chunks > 3
     assert {c.topic for c in scan.channels.values()} == {"/t0", "/t1", "/t2"}
     for ch_id, msgs in want.items():
         block = scan.blocks[ch_id]

@@ -1,11 +1,14 @@
 """Smoke runs of the paper benchmarks on a tiny budget (``--quick``, one seed)."""
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from benchmarks import paper_iv_a, paper_iv_d
+
+REPO = Path(__file__).resolve().parent.parent
 
 
 def test_iv_d_quick_writes_table_json_and_figures(tmp_path, capsys):
@@ -22,11 +25,17 @@ def test_iv_d_quick_writes_table_json_and_figures(tmp_path, capsys):
     assert saved["noise_var"] == [0.0, 0.25]
     assert {p for p in saved["plots"]} == {"paper_iv_d_quick_fig6.png", "paper_iv_d_quick_fig7.png"}
     assert all((tmp_path / p).stat().st_size > 0 for p in saved["plots"])
+    # One seed: the summary at noise 0 is set 0's error, recomputed here from the Fig. 6 fits
+    # (the raw RMSE, and the RMSE after the least-squares line np.polyfit finds).
+    fig6, truth = res["examples"]["fig6"], np.asarray(res["truth"])
+    assert fig6["set"] == 0 and fig6["noise_var"] == 0.0
     for m in paper_iv_d.METHODS:
         raw, aff = np.array(res["summary"][m]["raw"]), np.array(res["summary"][m]["affine"])
-        assert np.all(np.isfinite(raw)) and np.all(aff[:, 0] > 0)
-        # the best affine map includes the identity, so it never does worse than the raw fit
-        assert np.all(aff[:, 0] <= raw[:, 0] + 1e-12)
+        mean = np.asarray(fig6[m][0])
+        a, b = np.polyfit(mean, truth, 1)
+        assert raw[0] == pytest.approx([np.sqrt(np.mean((mean - truth) ** 2)), 0.0], rel=1e-9)
+        assert aff[0] == pytest.approx([np.sqrt(np.mean((a * mean + b - truth) ** 2)), 0.0],
+                                       rel=1e-6)
     assert "paper OrdIRL" in capsys.readouterr().out
 
 
@@ -34,17 +43,31 @@ def test_iv_a_quick_runs_algorithm_1_for_both_policies(tmp_path):
     res = paper_iv_a.main(["--quick", "--seeds", "1", "--out", str(tmp_path)])
     assert (tmp_path / "paper_iv_a_quick.json").exists()
     assert (tmp_path / "paper_iv_a_quick_fig2.png").exists()
+    from benchmarks.common import rng_for
+    from ordirl_batch.acquisition.box import SearchBox
+    from ordirl_batch.acquisition.kappa import VariableKappa
+    from ordirl_batch.tasks.projectile import ProjectileTask
+
+    task = ProjectileTask(n_tiers=3)
+    box = SearchBox(np.array([task.lower]), np.array([task.upper]))
+    X0 = task.sample(paper_iv_a.N_INIT, rng_for(1, 0))  # seed 0's initial pitches
     for policy in paper_iv_a.POLICIES:
         (added,) = res["added"][policy]
         assert len(added) == res["n_added"] == 2
         z = np.array([a["z"] for a in added])
-        assert np.all((z >= 0) & (z <= np.pi / 2))
-        kappa = np.array([a["kappa"] for a in added])
-        if policy == "exploit":
-            np.testing.assert_array_equal(kappa, 2.0)
-        else:
-            assert np.all((kappa > 0) & (kappa <= 10.0))
-        assert res["summary"][policy]["both"] <= res["summary"][policy]["near_low"]
+        # each added pitch got the task's tier, and the kappa of its policy at that step:
+        # 2 for exploit; Eq. (8) over the pitches known then, recomputed here, for explore
+        np.testing.assert_array_equal([a["tier"] for a in added], task.tiers(z[:, None]))
+        for s, a in enumerate(added):
+            X = np.vstack([X0, z[:s, None]])
+            expect = (2.0 if policy == "exploit"
+                      else float(VariableKappa(X, box, res["lambda"])(np.array([[a["z"]]]))[0]))
+            assert a["kappa"] == pytest.approx(expect, rel=1e-9)
+        # the summary's hit counts, recounted from the added pitches
+        near = [bool(np.any(np.abs(z - o) < res["delta"])) for o in res["optima"]]
+        summary = res["summary"][policy]
+        assert (summary["near_low"], summary["near_high"], summary["both"]) == (
+            int(near[0]), int(near[1]), int(all(near)))
 
 
 def test_bad_arguments_exit_cleanly():
@@ -54,6 +77,8 @@ def test_bad_arguments_exit_cleanly():
 
 def test_iv_b_quick_runs_the_latent_loop_for_both_policies(tmp_path):
     from benchmarks import paper_iv_b
+    from ordirl_batch.tasks.tiers import tiers_from_reward
+    from ordirl_batch.tasks.via_points import ViaPointTask
 
     res = paper_iv_b.main(["--quick", "--seeds", "1", "--out", str(tmp_path)])
     assert (tmp_path / "paper_iv_b_quick.json").exists()
@@ -62,9 +87,11 @@ def test_iv_b_quick_runs_the_latent_loop_for_both_policies(tmp_path):
     for policy in paper_iv_b.POLICIES:
         (run,) = res["runs"][C][policy]
         assert len(run["added_rewards"]) == len(run["added_tiers"]) == res["n_added"]
-        assert np.all(np.array(run["added_rewards"]) <= 0)  # minus squared distances
-        assert len(run["mse"]) == res["n_added"] + 1
-        assert np.all(np.isfinite(run["mse"])) and min(run["mse"]) > 0
+        # each added sample's tier is Eq. (10) of its recorded reward (the pairs belong together)
+        task = ViaPointTask(n_tiers=C)
+        np.testing.assert_array_equal(run["added_tiers"], tiers_from_reward(
+            np.array(run["added_rewards"]), task.r_min, task.r_max, C))
+        assert len(run["mse"]) == res["n_added"] + 1 and np.all(np.isfinite(run["mse"]))
 
 
 def test_iv_c_quick_reuses_the_robot_campaign(tmp_path):
@@ -75,7 +102,13 @@ def test_iv_c_quick_reuses_the_robot_campaign(tmp_path):
     assert (tmp_path / "paper_iv_c_quick.json").exists()
     assert [r["iteration"] for r in res["table_ii"]] == [0, 1]
     assert res["table_ii"][0]["paper_mean_tier"] == 0.85
-    assert 0.0 <= res["table_ii"][0]["mean_tier"] <= 2.0
+    # iteration 0 is the 20 demos of seed 0: sample_logs/ is that set (its README), labelled
+    import csv
+
+    with open(REPO / "sample_logs" / "labels.csv", newline="") as f:
+        shipped = [int(r["tier"]) for r in csv.DictReader(f)]
+    assert len(shipped) == 20
+    assert res["table_ii"][0]["mean_tier"] == pytest.approx(np.mean(shipped), abs=1e-12)
 
 
 def test_iv_c_reuse_reads_a_campaign_json_without_rerunning(tmp_path):

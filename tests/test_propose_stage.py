@@ -72,26 +72,53 @@ def test_same_seed_same_batch_and_explore_differs(fitted_campaign_template, tmp_
     assert spread(zs[2]) > spread(zs[0])
 
 
-def test_urdf_limits_and_iteration_numbering(fresh_campaign):
+def test_urdf_limits_clip_a_joint_driven_past_one_and_iteration_numbering(fresh_campaign,
+                                                                          tmp_path):
+    import re
+
+    from ordirl_batch.model.stage import load_model
     from ordirl_batch.propose.limits import from_urdf
     from ordirl_batch.sim.arm import ARM_URDF
 
     camp = Campaign(fresh_campaign)
-    channels = camp.read_manifest().channels
-    lim = from_urdf(ARM_URDF, channels)
+    manifest, df = camp.read_manifest(), camp.read_dataset()
+    # The iiwa's own limits (+-2.09 rad on joint 2) lie far outside the demos (0.82..1.51 rad):
+    # a copy of its URDF with joint 2's upper limit at 1.0 rad, inside the demos' range.
+    j = manifest.channels.index("lbr_iiwa_joint_2")
+    text = ARM_URDF.read_text()
+    limit_tags = list(re.finditer(r"<limit [^>]*>", text))
+    tag = limit_tags[j]
+    tight = tmp_path / "iiwa_tight.urdf"
+    tight.write_text(text[:tag.start()] + re.sub(r'upper="[^"]+"', 'upper="1.0"', tag.group())
+                     + text[tag.end():])
+    lim = from_urdf(tight, manifest.channels)
+    assert lim.upper[j] == 1.0 and lim.upper[j] < np.asarray(df["pos_max"].to_list())[:, j].max()
     # A folder left by a propose killed before its commit is not counted: it is removed and the
     # number reused, so the rerun writes what the uninterrupted run would have.
     camp.iteration_dir(1).mkdir(parents=True)
     (camp.iteration_dir(1) / "half.mcap").write_bytes(b"\x89MCAP0\r\n")
-    report = propose(fresh_campaign, ProposeConfig(urdf=ARM_URDF, **FAST))
+    fitted = load_model(fresh_campaign)
+    report = propose(fresh_campaign, ProposeConfig(mode="exploit", seed=0, urdf=tight, **FAST))
     assert report.iteration == 1 and report.limits_source == "urdf"
     assert camp.read_manifest().iteration == 1 and camp.iteration_dirs() == [(1, report.directory)]
     assert not (report.directory / "half.mcap").exists()
     assert len(list(report.directory.glob("*.mcap"))) == FAST["n"]
-    for Y in positions(report):
-        assert np.all(Y >= lim.lower - 1e-12) and np.all(Y <= lim.upper + 1e-12)
+    n_past = 0
+    for p, Y in zip(report.proposals, positions(report), strict=True):
+        rec = parse_proposal_record(read_episode(p.path).metadata[PROPOSAL_METADATA])
+        W, _ = fitted.decode(np.array(p.z)[None])
+        raw = promp.trajectory(W, manifest.n_basis, manifest.n_dofs, Y.shape[0])[0]
+        past = raw[:, j] > 1.0 + 1e-9
+        n_past += bool(past.any())
+        # The decoded curve, clipped to the URDF's limits: at exactly 1.0 where it went past.
+        np.testing.assert_allclose(Y, np.clip(raw, lim.lower, lim.upper), atol=1e-12)
+        np.testing.assert_array_equal(Y[past, j], 1.0)
+        assert ("lbr_iiwa_joint_2" in rec.clipped_channels) == bool(past.any())
+        assert rec.clipped == bool(np.any((raw < lim.lower - 1e-9) | (raw > lim.upper + 1e-9)))
+    assert n_past >= 1  # the limit was reached, so the clip was exercised
     batch = json.loads((report.directory / "manifest.json").read_text())
-    assert batch["limits"]["source"] == "urdf" and batch["limits"]["urdf"] == str(ARM_URDF)
+    assert batch["limits"]["source"] == "urdf" and batch["limits"]["urdf"] == str(tight)
+    assert batch["limits"]["upper"][j] == 1.0
 
 
 def test_model_out_of_date_is_refused(fresh_campaign):

@@ -13,9 +13,12 @@ import os
 import numpy as np
 import pytest
 
+from ordirl_batch.acquisition.box import SearchBox
+from ordirl_batch.acquisition.kappa import VariableKappa
 from ordirl_batch.campaign import Campaign, tier_index
 from ordirl_batch.view import style
-from ordirl_batch.view.recording import build_recording
+from ordirl_batch.view.grid import make_slices
+from ordirl_batch.view.recording import ACQUISITION_GRID, build_recording
 from tests.fixtures.view import (
     GRID,
     N_DEMOS,
@@ -89,7 +92,6 @@ def test_reward_slices_hold_the_saved_models_predictions(recorded):
                                    atol=1e-5)
         np.testing.assert_allclose(imgs["expected_tier"],
                                    model.reward.expected_tier(P).reshape(GRID, GRID), atol=1e-5)
-        assert imgs["expected_tier"].min() >= 0 and imgs["expected_tier"].max() <= len(m.tiers) - 1
         # The episodes drawn on the slice: every one, coloured by tier, proposals larger.
         pts = rrd[f"/reward/{name}/points"]
         assert pts.values("Points2D:class_ids")[0] == tier_index(df)
@@ -167,7 +169,14 @@ def test_each_batch_surface_comes_from_the_model_that_proposed_it(recorded, full
         e = rrd[f"/proposals/acquisition/{name}/kappa"]
         assert [t["iteration"] for t, _ in e.columns["DepthImage:buffer"]] == [2]
         kappa = depth_image(e)
-        assert kappa.min() >= 0 and kappa.max() <= 10.0 + 1e-6
+        # Eq. (8) recomputed over the proposing model's labelled samples, on the slice through
+        # batch 2's first pick in its search box.
+        box = SearchBox(np.array(b2["search_box"]["lower"]), np.array(b2["search_box"]["upper"]))
+        rule = VariableKappa(np.asarray(model.Z)[np.asarray(model.y) >= 0], box, b2["lambda"])
+        dims = tuple(int(d) for d in name.replace("z", "").split("_"))
+        (sl,) = make_slices(box.lower, box.upper, first_of(b2)["z"], dims, ACQUISITION_GRID)
+        np.testing.assert_allclose(kappa, rule(sl.points).reshape(kappa.shape), rtol=1e-5,
+                                   atol=1e-6)
 
 
 def test_pending_proposals_are_drawn_from_their_mcaps(recorded):
@@ -326,3 +335,8 @@ def test_one_dimensional_latent_space_is_one_row_against_the_reward(ingested_cam
     pts = np.array(rrd["/latent/episodes"].values("Points2D:positions")[-1])
     np.testing.assert_allclose(pts, np.column_stack([model.Z[:, 0], mean]), atol=1e-5)
     assert depth_image(rrd["/reward/z0/mean"]).shape == (1, GRID)
+
+
+def first_of(batch: dict) -> dict:
+    """The batch manifest entry of its first pick (index 0)."""
+    return min(batch["proposals"], key=lambda e: e["index"])

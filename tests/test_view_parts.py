@@ -104,7 +104,9 @@ def test_acquisition_surface_peaks_at_the_first_pick(bowl_model, batch):
     # Eq. (5): the first pick maximises UCB over the box, so the grid cannot beat it (much).
     assert surf.ucb.max() <= batch.ucb[0] + 1e-6 * max(1.0, abs(batch.ucb[0]))
     assert surf.ucb.max() >= batch.ucb[0] - 0.2 * (surf.ucb.max() - surf.ucb.min())
-    assert np.all((surf.kappa >= 0) & (surf.kappa <= 10.0))
+    # Eq. (8) over the samples it was given, recomputed on the slice's points
+    expect = VariableKappa(bowl_model.X, bowl_model.box, 0.2)(surf.slice.points)
+    np.testing.assert_allclose(surf.kappa, expect.reshape(surf.kappa.shape), rtol=1e-12)
 
 
 def test_acquisition_surface_refused_when_it_would_disagree(bowl_model, batch):
