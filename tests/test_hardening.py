@@ -110,7 +110,7 @@ def _enospc_after(monkeypatch, files: Path) -> None:
     monkeypatch.setattr(os, "write", write)
 
 
-def test_a_full_disk_in_ingest_and_fit_is_one_line_and_changes_nothing(
+def test_a_full_disk_in_ingest_fit_and_view_is_one_line_and_changes_nothing(
         fresh_campaign, tmp_path, monkeypatch):
     before = snapshot(fresh_campaign)
     _enospc_after(monkeypatch, fresh_campaign)
@@ -125,6 +125,10 @@ def test_a_full_disk_in_ingest_and_fit_is_one_line_and_changes_nothing(
     shutil.copy(src[0], new / "again_00.mcap")
     res = ingest(new, "--campaign", fresh_campaign)
     one_error_line(res, str(fresh_campaign), "No space left on device")
+    assert snapshot(fresh_campaign) == before
+    # The view's recording (written into the campaign) too, without root for a real tmpfs.
+    res = runner.invoke(app, ["view", "--campaign", str(fresh_campaign)])
+    one_error_line(res, str(fresh_campaign / "ordirl.rrd"), "No space left on device")
     assert snapshot(fresh_campaign) == before
 
 

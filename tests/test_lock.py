@@ -86,6 +86,27 @@ def test_a_second_writer_waits_with_a_message_and_then_runs(tmp_path):
     assert lock.read_holder(root) is None  # released: no holder recorded
 
 
+def test_the_cli_waits_with_one_message_on_stderr_then_runs(tmp_path):
+    """``ordirl fit --wait 20`` while another process holds the lock for 1 s: one "waiting" line
+    naming the holder, then the command runs (and reports the campaign has no dataset)."""
+    root = tmp_path / "camp"
+    p = _hold(tmp_path, root, 1.0)
+    try:
+        t0 = time.monotonic()
+        res = CliRunner().invoke(app, ["fit", "--campaign", str(root), "--wait", "20"])
+        waited = time.monotonic() - t0
+        released = float(p.stdout.readline().split()[1])
+    finally:
+        p.kill()
+        p.wait()
+    lines = res.stderr.strip().splitlines()
+    assert lines[0].startswith(f"waiting: campaign {root} is locked by pid {p.pid} (")
+    assert "up to 20 s" in lines[0] and 0.3 < waited < 20 and time.time() > released
+    # it ran after the wait: its own one-line error, not the lock's
+    assert res.exit_code == 2 and len(lines) == 2 and lines[1].startswith("error: ")
+    assert "locked by" not in lines[1] and "no campaign manifest here" in lines[1], lines
+
+
 def test_a_lock_left_by_a_killed_writer_is_taken_over_even_with_its_workers_alive(tmp_path):
     root = tmp_path / "camp"
     p = _hold(tmp_path, root, 60, fork=True)
