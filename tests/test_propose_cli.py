@@ -6,6 +6,7 @@ from __future__ import annotations
 import hashlib
 import json
 
+import numpy as np
 import pytest
 from typer.testing import CliRunner
 
@@ -78,6 +79,9 @@ def test_first_batch_files_records_and_iteration(loop):
     box, region = manifest["search_box"], manifest["trust_region"]
     assert all(b <= r for b, r in zip(box["lower"], region["lower"], strict=True))
     assert all(r <= b for b, r in zip(box["upper"], region["upper"], strict=True))
+    from ordirl_batch.model.stage import load_model
+
+    proposer = load_model(camp.root, it1 / "model")
     for entry in manifest["proposals"]:
         ep = read_episode(it1 / entry["file"])
         assert ep.topic == "/joint_states"
@@ -85,7 +89,13 @@ def test_first_batch_files_records_and_iteration(loop):
         assert rec.iteration == 1 and rec.episode_id == entry["episode_id"]
         assert list(rec.z) == entry["z"] and rec.kappa == 0.0 and rec.mode == "top"
         assert rec.model_hash == manifest["model_hash"]
-        assert rec.ucb == rec.mu and 0 <= rec.p_top == entry["p_top"] <= 1
+        # top mode scores by p(top tier), kappa 0: ucb = mu, and mu / sigma / p_top are the
+        # proposing model's (the batch's copy) predictions at z, recomputed here
+        mu, var = proposer.reward.predict(np.array([rec.z]))
+        assert rec.ucb == rec.mu == pytest.approx(mu[0], rel=1e-9, abs=1e-12)
+        assert rec.sigma == pytest.approx(np.sqrt(var[0]), rel=1e-9)
+        p_top = proposer.reward.predict_proba(np.array([rec.z]))[0, -1]
+        assert rec.p_top == entry["p_top"] == pytest.approx(p_top, rel=1e-9, abs=1e-12)
         assert "p(top tier)" in loop["first"].stdout
 
 
