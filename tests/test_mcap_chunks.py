@@ -3,6 +3,7 @@ refused with peak RSS under 1 GiB, measured in a subprocess) and the records fou
 
 from __future__ import annotations
 
+import hashlib
 import io
 import subprocess
 import sys
@@ -20,6 +21,7 @@ from mcap.stream_reader import breakup_chunk
 
 from ordirl_batch.constants import JOINT_STATE_SCHEMA
 from ordirl_batch.errors import McapInputError
+from ordirl_batch.io import mcap_chunks
 from ordirl_batch.io.mcap_chunks import decompress_chunk, scan_file
 from ordirl_batch.io.mcap_reader import read_episode
 from ordirl_batch.io.msgdefs import JOINT_STATE_MSGDEF
@@ -119,7 +121,7 @@ def test_lz4_chunk_that_lies_about_its_size_is_corrupt():
 
 
 @pytest.mark.parametrize("compression", ["zstd", "lz4", "none", "unchunked"])
-def test_scan_finds_what_mcaps_reader_finds(tmp_path, compression):
+def test_scan_finds_what_mcaps_reader_finds(tmp_path, compression, monkeypatch):
     """Messages of several channels, several chunks (or none), interleaved lengths and runs of
     one length: the same payloads, log times and order as mcap's own reader."""
     from mcap.writer import CompressionType, Writer
@@ -155,6 +157,19 @@ def test_scan_finds_what_mcaps_reader_finds(tmp_path, compression):
         assert [block.payload(k) for k in range(len(block))] == [m.data for m in msgs]
     only = scan_file(path, keep=lambda ch, schema: ch.topic == "/t1")
     assert [b.topic for b in only.blocks.values()] == ["/t1"] and only.counts == scan.counts
+    # A file above WHOLE_FILE_BYTES is read record by record: the same scan, the same hash.
+    h_whole, h_records = hashlib.sha256(), hashlib.sha256()
+    scan_file(path, hasher=h_whole)
+    monkeypatch.setattr(mcap_chunks, "WHOLE_FILE_BYTES", 0)
+    again = scan_file(path, hasher=h_records)
+    assert h_whole.hexdigest() == h_records.hexdigest() == hashlib.sha256(
+        path.read_bytes()).hexdigest()
+    assert again.counts == scan.counts and again.n_chunks == scan.n_chunks
+    for ch_id, block in scan.blocks.items():
+        other = again.blocks[ch_id]
+        assert other.log_time.tolist() == block.log_time.tolist()
+        assert [other.payload(k) for k in range(len(other))] == [
+            block.payload(k) for k in range(len(block))]
 
 
 def test_breakup_of_mcap_agrees_on_a_bomb_free_chunk():
@@ -168,3 +183,19 @@ def test_breakup_of_mcap_agrees_on_a_bomb_free_chunk():
               message_end_time=5, uncompressed_crc=0, uncompressed_size=len(body))
     assert decompress_chunk(chunk.data, "zstd", len(body), "x") == body
     assert breakup_chunk(chunk)[0].data == b"abc"
+
+
+def test_zstd_chunk_of_several_frames_is_streamed():
+    """Two frames back to back (valid zstd; MCAP writers make one): the one-call path refuses the
+    bytes after the first frame, the streamed path reads both; a frame whose stated size differs
+    from the chunk's is refused either way."""
+    a, b = bytes(range(200)) * 50, b"tail" * 300
+    two = zstandard.compress(a) + zstandard.compress(b)
+    assert zstandard.frame_content_size(two) == len(a)
+    assert decompress_chunk(two, "zstd", len(a) + len(b), "x.mcap") == a + b
+    with pytest.raises(McapInputError, match="decompresses to more than"):
+        decompress_chunk(two, "zstd", len(a), "x.mcap")
+    with pytest.raises(McapInputError, match="decompresses to fewer than"):
+        decompress_chunk(zstandard.compress(a), "zstd", len(a) + 1, "x.mcap")
+    with pytest.raises(McapInputError, match="corrupt chunk at byte 0"):
+        decompress_chunk(zstandard.compress(a)[:-3], "zstd", len(a), "x.mcap")

@@ -85,7 +85,10 @@ def resample_phase(t: np.ndarray, Y: np.ndarray, n_phase: int) -> np.ndarray:
         raise InputDataError("times must be strictly increasing")
     s = (t - t[0]) / (t[-1] - t[0])
     grid = phase_grid(n_phase)
-    return np.stack([np.interp(grid, s, Y[:, j]) for j in range(Y.shape[1])], axis=1)
+    out = np.empty((Y.shape[1], grid.shape[0]))
+    for j, y in enumerate(np.ascontiguousarray(Y.T)):  # each channel contiguous for interp
+        out[j] = np.interp(grid, s, y)
+    return np.ascontiguousarray(out.T)
 
 
 def dtw_align(Y: np.ndarray, reference: np.ndarray, window: float = 0.1,

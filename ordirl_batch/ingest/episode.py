@@ -19,7 +19,8 @@ from ordirl_batch.errors import InputDataError, McapInputError
 from ordirl_batch.ingest.align import DEFAULT_REL_THRESHOLD, moving_span, resample_phase
 from ordirl_batch.ingest.discover import Source, discover_sources
 from ordirl_batch.io.mcap_chunks import DEFAULT_MAX_CHUNK_BYTES
-from ordirl_batch.io.mcap_reader import read_recording
+from ordirl_batch.io.mcap_reader import hash_recording, read_recording
+from ordirl_batch.quantiles import column_stats, median
 
 DEFAULT_MIN_SAMPLES = 20  # fewest samples of motion we fit (and fewest a truncated file must keep)
 DEFAULT_STILL_RANGE = 0.02  # a recording whose every channel moves less than this barely moves
@@ -90,12 +91,14 @@ class EpisodeTask:
         return f"{where}#t={self.window[0]:g},{self.window[1]:g}"
 
     def sha256(self) -> str:
-        """Hex SHA-256 of the recording's files in order (and the window, for a segment)."""
+        """Hex SHA-256 of the recording's files in order (``io.mcap_reader.hash_recording``),
+        and the window, for a segment."""
         h = hashlib.sha256()
-        for f in self.source.bag.files:
-            if len(self.source.bag.files) > 1:
-                h.update(f.name.encode() + b"\0")
-            _hash_file(h, f)
+        hash_recording(self.source.bag, h)
+        return self.digest(h)
+
+    def digest(self, h) -> str:
+        """:meth:`sha256` from ``h``, a hasher already fed the recording's files."""
         if self.window is not None:
             h.update(f"#t={self.window[0]!r},{self.window[1]!r}".encode())
         return h.hexdigest()
@@ -156,11 +159,20 @@ def motion_range(Y: np.ndarray) -> np.ndarray:
     return hi - lo
 
 
+def _position_stats(Y: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(Y.min(axis=0), Y.max(axis=0), motion_range(Y))`` of ``Y (T >= 2, d)``, from one
+    partition (``quantiles.column_stats``: the same values)."""
+    if Y.shape[0] < 2:
+        return Y.min(axis=0), Y.max(axis=0), motion_range(Y)
+    lo, hi, (p1, p99) = column_stats(Y)
+    return lo, hi, p99 - p1
+
+
 def _rate_hz(t: np.ndarray) -> float:
     """Median message rate of times ``t (n,)`` in seconds; 0 when it cannot be told."""
     dt = np.diff(t)
     dt = dt[dt > 0]
-    return float(1.0 / np.median(dt)) if dt.size else 0.0
+    return float(1.0 / median(dt)) if dt.size else 0.0
 
 
 def _window(task: EpisodeTask, t: np.ndarray, Y: np.ndarray,
@@ -185,8 +197,9 @@ def _window(task: EpisodeTask, t: np.ndarray, Y: np.ndarray,
 def process_task(task: EpisodeTask, spec: EpisodeSpec) -> EpisodeData:
     """Read, cut, check, trim and phase-resample one episode. Raises an OrdirlError naming the
     file (or the segments table's line)."""
+    hasher = hashlib.sha256()
     raw = read_recording(task.source.bag, spec.topics, spec.joints,
-                         max_chunk_bytes=spec.max_chunk_bytes)
+                         max_chunk_bytes=spec.max_chunk_bytes, hasher=hasher)
     path = raw.path
     if raw.partial and raw.n_samples < spec.min_samples:
         raise McapInputError(f"truncated MCAP file: too little survives ({raw.n_samples} "
@@ -197,7 +210,7 @@ def process_task(task: EpisodeTask, spec: EpisodeSpec) -> EpisodeData:
     if t.shape[0] < need:
         raise InputDataError(f"demo too short to fit: {t.shape[0]} samples on {raw.topic!r} "
                              f"(need >= {need})" + (f" in {what}" if what else ""), path)
-    ranges = motion_range(Y)
+    pos_min, pos_max, ranges = _position_stats(Y)
     warnings = list(raw.warnings)
     j = int(np.argmax(ranges))
     if ranges[j] < spec.still_range:
@@ -219,12 +232,12 @@ def process_task(task: EpisodeTask, spec: EpisodeSpec) -> EpisodeData:
         raise InputDataError(f"demo too short to fit: {i1 - i0} samples of motion after trimming "
                              f"the still ends (need >= {need})", path)
     n_samples = t.shape[0]
-    t_all, Y_all = t, Y
+    t_all = t
     t, Y = t[i0:i1], Y[i0:i1]
     return EpisodeData(
         episode_id=task.episode_id,
         source=task.label,
-        sha256=task.sha256(),
+        sha256=task.digest(hasher),
         topic=raw.topic,
         schema_name=raw.schema_name,
         channels=raw.channels,
@@ -233,8 +246,8 @@ def process_task(task: EpisodeTask, spec: EpisodeSpec) -> EpisodeData:
         n_samples=n_samples,
         rate_hz=_rate_hz(t_all),
         partial=raw.partial,
-        pos_min=Y_all.min(axis=0),
-        pos_max=Y_all.max(axis=0),
+        pos_min=pos_min,
+        pos_max=pos_max,
         metadata=raw.metadata,
         topic_note=raw.topic_note,
         layout=raw.layout,

@@ -226,6 +226,13 @@ def decode_joint_states(block: MessageBlock, path: str | Path) -> JointStates:
     cannot decode a message (or the schema).
     """
     n = len(block)
+    fast = is_standard_schema(block.schema) and block.channel.message_encoding == CDR_ENCODING
+    one = _one_layout(block) if fast and n else None
+    if one is not None:  # the usual topic: one layout, every message a row of one view
+        lay, rows = one
+        stamp, arrs = _values(lay, rows)
+        return JointStates((JointStateRun(lay.names, 0, n, block.log_time, stamp, *arrs),),
+                           n_fast=n, n_fallback=0)
     # per message: its layout key id, and (when fast) which group/row holds its values
     kind = np.full(n, -1, dtype=np.int64)
     keys: list[tuple] = []
@@ -233,7 +240,7 @@ def decode_joint_states(block: MessageBlock, path: str | Path) -> JointStates:
     stamps = np.zeros(n, dtype=np.int64)
     groups: list[tuple[np.ndarray, _Layout, np.ndarray]] = []  # (messages, layout, rows)
     todo = np.zeros(n, dtype=bool)
-    if is_standard_schema(block.schema) and block.channel.message_encoding == CDR_ENCODING:
+    if fast:
         _fast_groups(block, groups, todo)
     else:
         todo[:] = True
@@ -244,12 +251,7 @@ def decode_joint_states(block: MessageBlock, path: str | Path) -> JointStates:
         if k == len(keys):
             keys.append(lay.key)
         kind[idx] = k
-        e = "<" if lay.little else ">"
-        sec = rows[:, 4:8].view(e + "i4")[:, 0].astype(np.int64)
-        nsec = rows[:, 8:12].view(e + "u4")[:, 0].astype(np.int64)
-        stamps[idx] = sec * _NS + nsec
-        arrs = [rows[:, off:off + 8 * c].view(e + "f8").astype(np.float64) if c else
-                np.zeros((len(idx), 0)) for off, c in lay.arrays]
+        stamps[idx], arrs = _values(lay, rows)
         per_key.setdefault(k, []).append((idx, arrs))
     fallback = np.flatnonzero(todo)
     if fallback.size:
@@ -273,6 +275,36 @@ def decode_joint_states(block: MessageBlock, path: str | Path) -> JointStates:
             per_key.setdefault(k, []).append((np.array([i]), arrs))
     return JointStates(_runs(kind, keys, per_key, stamps, block.log_time),
                        n_fast=n - int(fallback.size), n_fallback=int(fallback.size))
+
+
+def _values(lay: _Layout, rows: np.ndarray) -> tuple[np.ndarray, list[np.ndarray]]:
+    """Stamps ``(m,)`` int64 and the position, velocity and effort arrays ``(m, len)`` float64
+    of the messages ``rows (m, L)`` of layout ``lay`` (each array a copy of its own)."""
+    e = "<" if lay.little else ">"
+    sec = rows[:, 4:8].view(e + "i4")[:, 0].astype(np.int64)
+    nsec = rows[:, 8:12].view(e + "u4")[:, 0].astype(np.int64)
+    arrs = [rows[:, off:off + 8 * c].view(e + "f8").astype(np.float64) if c else
+            np.zeros((rows.shape[0], 0)) for off, c in lay.arrays]
+    return sec * _NS + nsec, arrs
+
+
+def _one_layout(block: MessageBlock) -> tuple[_Layout, np.ndarray] | None:
+    """``(layout, rows (n, L))`` when every message has the first one's length and layout and
+    the payloads lie at one stride (a view, no copy); None otherwise (the general path)."""
+    lengths, offsets = block.lengths, block.offsets
+    L = int(lengths[0])
+    n = lengths.shape[0]
+    step = int(offsets[1] - offsets[0]) if n > 1 else L
+    if step < L or (n > 1 and not ((lengths == L).all() and (np.diff(offsets) == step).all())):
+        return None
+    rows = np.ndarray((n, L), np.uint8, block.data, int(offsets[0]), (step, 1))
+    lay = _parse_layout(rows[0].tobytes())
+    if lay is None:
+        return None
+    for a, b in lay.fixed_ranges():
+        if not _equal_bytes(rows, rows[0], a, b).all():
+            return None
+    return lay, rows
 
 
 def _fast_groups(block: MessageBlock, groups: list, todo: np.ndarray) -> None:

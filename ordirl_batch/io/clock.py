@@ -19,6 +19,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from ordirl_batch.errors import McapInputError
+from ordirl_batch.quantiles import median
 
 MAX_OFFSET_SPREAD_S = 0.5  # stamps whose offset to log time varies more than this: log time
 SKEW_NOTE_S = 0.1  # a header clock this far from the log clock is reported
@@ -53,7 +54,7 @@ def topic_times(topic: str, stamp_ns: np.ndarray, log_ns: np.ndarray) -> tuple[n
         zeros = f", {zero} of {n} stamps zero" if zero else ""
         return log_ns, (f"{topic}: header stamps drift from log time by {spread:.3g} s within "
                         f"the recording (> {MAX_OFFSET_SPREAD_S} s{zeros}); times are log times")
-    shift = int(np.median(offset))
+    shift = int(median(offset))  # np.median's value, without its overhead
     note = None
     if abs(shift) * 1e-9 > SKEW_NOTE_S:
         side = "behind" if shift > 0 else "ahead of"

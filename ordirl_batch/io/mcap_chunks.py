@@ -8,11 +8,14 @@ declare, and inflate to, 4 GiB), and they build one ``Message`` object per messa
   is decompressed, and decompression is streamed and stops one byte past the declared size, so a
   chunk that lies about its size costs at most the limit (zstd via ``zstandard``'s stream reader,
   lz4 via ``lz4.frame`` with ``max_length``);
-- every record is read from the file on its own (never the whole file), and a record is never read
-  past the end of the file: peak memory is one chunk plus the kept messages, whatever a file claims;
+- a file of up to ``WHOLE_FILE_BYTES`` is read in one call (one system call instead of two per
+  record; its bytes also feed the caller's hash, so the file is read once); a larger one record by
+  record (never the whole file). A record is never read past the end of the file: peak memory is
+  the file (small) or one chunk (large) plus the kept messages, whatever a file claims;
 - messages inside a chunk are located with numpy when consecutive records have one length (the
   usual case: one topic of fixed layout), else record by record;
-- chunk CRCs are checked (a mismatch is a corrupt chunk);
+- chunk CRCs are checked (a mismatch is a corrupt chunk), with ISA-L's CRC-32 (``isal``: the
+  same CRC as zlib's, about 25 times faster with carry-less multiplication);
 - a file that ends inside a record (truncated) stops the pass: what came before is kept and
   ``complete`` is False. Reaching the DataEnd record means the data section is whole.
 
@@ -25,7 +28,7 @@ from __future__ import annotations
 import io
 import os
 import struct
-import zlib
+import threading
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -33,6 +36,7 @@ from pathlib import Path
 import lz4.frame
 import numpy as np
 import zstandard
+from isal.isal_zlib import crc32
 from mcap.data_stream import ReadDataStream
 from mcap.opcode import Opcode
 from mcap.records import Channel, Message, Metadata, Schema
@@ -41,6 +45,7 @@ from ordirl_batch.errors import McapInputError
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 DEFAULT_MAX_CHUNK_BYTES = 256 * 2**20  # 256 MiB: rosbag2 writes chunks of a few MiB
+WHOLE_FILE_BYTES = 16 * 2**20  # files up to this size are read in one call
 _REC = struct.Struct("<BQ")  # opcode, record length
 _MSG = struct.Struct("<HIQQ")  # channel id, sequence, log time, publish time
 _MSG_HEAD = _MSG.size  # 22 bytes before a message's payload
@@ -190,13 +195,15 @@ class _Collector:
 
 
 def scan_file(path: str | Path, keep: KeepFn | None = None, *,
-              max_chunk_bytes: int = DEFAULT_MAX_CHUNK_BYTES) -> McapScan:
+              max_chunk_bytes: int = DEFAULT_MAX_CHUNK_BYTES, hasher=None) -> McapScan:
     """One bounded pass over an MCAP file (see the module docstring).
 
     Args:
         path: the file.
         keep: which channels' messages to keep (all when None).
         max_chunk_bytes: largest uncompressed chunk (and largest record) accepted.
+        hasher: a ``hashlib`` object to feed every byte of the file (from the bytes read, for a
+            file of up to ``WHOLE_FILE_BYTES``; a larger one is read a second time for it).
 
     Raises :class:`McapInputError` (naming the file) for an unreadable, empty or non-MCAP file, a
     chunk over the limit, a corrupt chunk (CRC, compression, records inside it), an unknown
@@ -212,6 +219,16 @@ def scan_file(path: str | Path, keep: KeepFn | None = None, *,
         size = os.fstat(f.fileno()).st_size
         if size == 0:
             raise McapInputError("empty file (0 bytes)", path)
+        whole = size <= WHOLE_FILE_BYTES
+        if whole:
+            data = f.read(size)
+            size = len(data)  # what there is, should the file shrink meanwhile
+            if hasher is not None:
+                hasher.update(data)
+            f = io.BytesIO(data)  # noqa: SIM115 - a buffer: nothing to close
+        elif hasher is not None:
+            _hash_file(hasher, f)
+            f.seek(0)
         if f.read(len(MCAP_MAGIC)) != MCAP_MAGIC:
             raise McapInputError("not an MCAP file (bad magic bytes)", path)
         reader = _FileReader(f, size, path, scan, keep, max_chunk_bytes)
@@ -222,6 +239,12 @@ def scan_file(path: str | Path, keep: KeepFn | None = None, *,
         reader.flush_loose()
         scan.blocks = reader.collector.blocks(scan)
     return scan
+
+
+def _hash_file(h, f) -> None:
+    """Feed ``h`` the bytes of the open file ``f`` in blocks of 1 MiB."""
+    for block in iter(lambda: f.read(1 << 20), b""):
+        h.update(block)
 
 
 class _FileReader:
@@ -338,9 +361,9 @@ class _FileReader:
             raise McapInputError(f"corrupt chunk at byte {where} (its data runs past the record)",
                                  self.path)
         raw = decompress_chunk(data, compression, declared, self.path, where)
-        if crc != 0 and zlib.crc32(raw) != crc:
+        if crc != 0 and crc32(raw) != crc:
             raise McapInputError(f"corrupt chunk at byte {where} (CRC mismatch: expected {crc}, "
-                                 f"computed {zlib.crc32(raw)})", self.path)
+                                 f"computed {crc32(raw)})", self.path)
         self.scan.n_chunks += 1
         self._chunk_records(raw, where)
 
@@ -416,25 +439,40 @@ class _FileReader:
             self._message(c, _Piece(data[index], offsets, lengths, times), n)
 
 
+_local = threading.local()
+
+
+def _zstd() -> zstandard.ZstdDecompressor:
+    """This thread's zstd context (one per thread: a context is not thread-safe, and making one
+    costs about as much as a small chunk's decompression)."""
+    d = getattr(_local, "zstd", None)
+    if d is None:
+        d = _local.zstd = zstandard.ZstdDecompressor()
+    return d
+
+
 def decompress_chunk(data: bytes | memoryview, compression: str, declared: int,
                      path: Path | str, where: int = 0) -> bytes:
     """A chunk's records, decompressed without ever holding more than ``declared + 1`` bytes.
 
-    Raises McapInputError when the data does not decompress to exactly ``declared`` bytes.
+    A zstd chunk that is one frame stating ``declared`` as its content size (what MCAP writers
+    produce) is decompressed in one call into a buffer of that size (zstd refuses a frame whose
+    content differs from its stated size, and bytes after the frame); anything else (several
+    frames, no stated size) is streamed, stopping one byte past ``declared``. Raises
+    McapInputError when the data does not decompress to exactly ``declared`` bytes.
     """
     try:
+        raw = None
         if compression == "":
             raw = bytes(data)
         elif compression == "zstd":
-            reader = zstandard.ZstdDecompressor().stream_reader(data, read_across_frames=True)
-            parts, got = [], 0
-            while got <= declared:  # read() may return less than asked: loop, bounded
-                part = reader.read(declared + 1 - got)
-                if not part:
-                    break
-                parts.append(part)
-                got += len(part)
-            raw = parts[0] if len(parts) == 1 else b"".join(parts)
+            if _zstd_content_size(data) == declared:
+                try:
+                    raw = _zstd().decompress(data, allow_extra_data=False)
+                except zstandard.ZstdError:
+                    raw = None  # several frames, or corrupt: the stream below decides
+            if raw is None:
+                raw = _zstd_stream(data, declared)
         elif compression == "lz4":
             d = lz4.frame.LZ4FrameDecompressor()
             raw = d.decompress(data, max_length=declared + 1)
@@ -450,3 +488,24 @@ def decompress_chunk(data: bytes | memoryview, compression: str, declared: int,
         raise McapInputError(f"corrupt chunk at byte {where} (decompresses to {more} than the "
                              f"{declared} bytes it declares)", path)
     return raw
+
+
+def _zstd_content_size(data: bytes | memoryview) -> int:
+    """The content size stated by the first zstd frame's header (-1: none, or not zstd)."""
+    try:
+        return zstandard.frame_content_size(data)
+    except zstandard.ZstdError:
+        return -1
+
+
+def _zstd_stream(data: bytes | memoryview, declared: int) -> bytes:
+    """Stream-decompress (across frames), stopping one byte past ``declared``."""
+    reader = _zstd().stream_reader(data, read_across_frames=True)
+    parts, got = [], 0
+    while got <= declared:  # read() may return less than asked: loop, bounded
+        part = reader.read(declared + 1 - got)
+        if not part:
+            break
+        parts.append(part)
+        got += len(part)
+    return parts[0] if len(parts) == 1 else b"".join(parts)

@@ -165,21 +165,41 @@ def read_as_campaign(source: str | Path, layout: Sequence[TopicLayout], *,
                                t0_ns=raw.t0_ns + int(round(t[0] * 1e9)))
 
 
+def hash_recording(bag: BagInfo, hasher) -> None:
+    """Feed ``hasher`` a recording's bytes: its files in order, each after its name and a NUL
+    when there are several (so that moving bytes between split files changes the digest)."""
+    for f in bag.files:
+        _hash_name(hasher, bag, f)
+        with open(f, "rb") as stream:
+            for block in iter(lambda: stream.read(1 << 20), b""):
+                hasher.update(block)
+
+
+def _hash_name(hasher, bag: BagInfo, f: Path) -> None:
+    if hasher is not None and len(bag.files) > 1:
+        hasher.update(f.name.encode() + b"\0")
+
+
 def read_recording(bag: BagInfo, topics: Sequence[str] | None = None,
                    joints: Sequence[str] | None = None, *,
-                   max_chunk_bytes: int = DEFAULT_MAX_CHUNK_BYTES) -> RawEpisode:
+                   max_chunk_bytes: int = DEFAULT_MAX_CHUNK_BYTES, hasher=None) -> RawEpisode:
     """Read the files of one recording (``bag.files``, in order) as one; see :func:`read_episode`.
 
     Topics are chosen once, from ``metadata.yaml``'s list when there is one, else from the
     files'; each topic's messages are joined over the files, put on the log clock
-    (``io.clock.topic_times``), and the topics aligned on one time axis.
+    (``io.clock.topic_times``), and the topics aligned on one time axis. ``hasher`` (a
+    ``hashlib`` object), when given, is fed what :func:`hash_recording` feeds it, from the bytes
+    read (a small file is read once for both).
     """
     wanted = set(topics or ())
 
     def keep(channel, schema) -> bool:  # the messages worth holding: those we may decode
         return channel.topic in wanted or (schema is not None and schema.name in SUPPORTED_SCHEMAS)
 
-    scans = [scan_file(f, keep, max_chunk_bytes=max_chunk_bytes) for f in bag.files]
+    scans = []
+    for f in bag.files:
+        _hash_name(hasher, bag, f)
+        scans.append(scan_file(f, keep, max_chunk_bytes=max_chunk_bytes, hasher=hasher))
     where = bag.folder
     partial = any(not s.complete for s in scans)
     n_all = sum(sum(s.counts.values()) for s in scans)
@@ -212,10 +232,12 @@ def read_recording(bag: BagInfo, topics: Sequence[str] | None = None,
     times, positions, clock_notes = [], [], []
     for info, a in joined:
         t_ns, clock = topic_times(info.topic, a.stamp_ns, a.log_ns)
-        order = np.argsort(t_ns, kind="stable")
-        t_ns, Y = t_ns[order], a.positions[order]
-        keep_t = np.concatenate([[True], np.diff(t_ns) > 0])  # drop repeated time stamps
-        t_ns, Y = t_ns[keep_t], Y[keep_t]
+        Y = a.positions
+        if not (t_ns.shape[0] < 2 or (np.diff(t_ns) > 0).all()):  # else in order already
+            order = np.argsort(t_ns, kind="stable")
+            t_ns, Y = t_ns[order], Y[order]
+            keep_t = np.concatenate([[True], np.diff(t_ns) > 0])  # drop repeated time stamps
+            t_ns, Y = t_ns[keep_t], Y[keep_t]
         if info.schema_name == FOXGLOVE_POSE_SCHEMA:
             Y = continuous_quaternions(Y)
         times.append(t_ns)
