@@ -12,6 +12,8 @@ place; we copy).
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from ordirl_batch.errors import InputDataError
@@ -21,10 +23,18 @@ DEFAULT_RIDGE = 1e-6  # Tikhonov term added to Psi^T Psi (whose diagonal is ~ T 
 
 
 def phase_grid(n_steps: int) -> np.ndarray:
-    """``n_steps`` equally spaced phases from 0 to 1 inclusive, shape ``(n_steps,)``."""
+    """``n_steps`` equally spaced phases from 0 to 1 inclusive, shape ``(n_steps,)`` (a new
+    array; ``np.linspace``'s values)."""
     if int(n_steps) < 2:
         raise InputDataError(f"n_steps must be >= 2, got {n_steps}")
-    return np.linspace(0.0, 1.0, int(n_steps))
+    return _grid(int(n_steps)).copy()
+
+
+@functools.lru_cache(maxsize=16)
+def _grid(n: int) -> np.ndarray:
+    """``np.linspace(0, 1, n)``, made once per ``n`` (ingest asks for it once per episode, and
+    linspace costs more than the copy)."""
+    return np.linspace(0.0, 1.0, n)
 
 
 def basis(phase: np.ndarray, n_basis: int) -> np.ndarray:

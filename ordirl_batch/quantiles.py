@@ -1,17 +1,20 @@
-"""Order statistics of small arrays in one partition, equal to numpy's, value for value.
+"""Order statistics of small arrays from one sort or partition, equal to numpy's, value for value.
 
 ``np.percentile`` and ``np.median`` spend some 20 to 100 us per call in Python around one
 ``partition``; ingest calls them a few times per recording, which for a 5 s bag costs as much as
-decompressing it. Here the same statistics are read off a single ``np.partition``:
+decompressing it. Here the same statistics are read off one ``np.sort`` (columns) or one
+``np.partition`` (median):
 
 - :func:`column_stats` gives, per column, the minimum, the maximum and the 1st and 99th
-  percentiles ("linear", Hyndman & Fan's type 7, numpy's default) from one partition of the
+  percentiles ("linear", Hyndman & Fan's type 7, numpy's default) from one sort of the
   transposed columns;
 - :func:`median` is ``np.median`` of a 1-D array without NaN.
 
 Both follow numpy's arithmetic step by step (virtual index ``(n - 1) q``, its floor, the weight
 ``gamma``, and numpy's two-sided ``_lerp``; the mean of the two middle values for an even count),
-so they return the same floats; tests compare them with numpy's on random arrays.
+so they return the same floats, bit for bit; tests compare them with numpy's on random arrays.
+The one exception: where a column holds both 0.0 and -0.0 at the position asked for, the sign of
+that zero may differ (numpy's ``min`` picks by its reduction order, a sort by its own).
 """
 
 from __future__ import annotations
@@ -49,7 +52,7 @@ def column_stats(Y: np.ndarray, q: tuple[float, float] = (1.0, 99.0)
         prev_i.append(T - 1 if above else prev)
         next_i.append(T - 1 if above else prev + 1)
         gamma.append(virtual - prev)
-    part = np.partition(Y.T, sorted({0, T - 1, *prev_i, *next_i}), axis=1)  # (d, T)
+    part = np.sort(Y.T, axis=1)  # (d, T): every order statistic (as cheap as a 4-way partition)
     t = np.array(gamma)[:, None]
     P = _lerp(part[:, prev_i].T, part[:, next_i].T, t)  # (len(q), d)
     return part[:, 0].copy(), part[:, T - 1].copy(), P

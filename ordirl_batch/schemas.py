@@ -51,10 +51,22 @@ def read_json(path: str | Path, what: str, schema: str | None = None,
     return obj
 
 
+@functools.cache
+def _validator(name: str) -> Any:
+    """A validator of the schema ``name``, the schema itself checked once (``jsonschema.validate``
+    checks it on every call, ~30 ms: more than a whole small ingest's write)."""
+    schema = load_schema(name)
+    cls = jsonschema.validators.validator_for(schema)
+    cls.check_schema(schema)
+    return cls(schema)
+
+
 def validate(obj: Any, name: str, source: str | Path | None = None) -> None:
     """Check ``obj`` against the schema ``name``; raise :class:`OrdirlError` naming the field."""
     try:
-        jsonschema.validate(obj, load_schema(name))
+        error = jsonschema.exceptions.best_match(_validator(name).iter_errors(obj))
+        if error is not None:
+            raise error
     except jsonschema.ValidationError as e:
         field = "/".join(str(p) for p in e.absolute_path) or "<root>"
         raise OrdirlError(f"{name} record, field {field}: {e.message}", source) from None

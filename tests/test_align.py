@@ -66,3 +66,15 @@ def test_dtw_undoes_a_speed_change_within_the_motion():
     after = np.sqrt(np.mean((aligned - ref) ** 2))
     assert aligned.shape == ref.shape and after < 0.25 * before
     np.testing.assert_allclose(dtw_align(ref, ref), ref)
+
+
+def test_speed_is_the_norm_of_the_steps_bit_for_bit():
+    """speed() spells out np.linalg.norm's steps (no conj copy): the same floats."""
+    from ordirl_batch.ingest.align import speed
+
+    rng = np.random.default_rng(5)
+    for d in (1, 2, 7, 14):
+        Y = np.cumsum(rng.normal(size=(300, d)), axis=0)
+        t = np.cumsum(rng.uniform(0.001, 0.01, 300))
+        want = np.linalg.norm(np.diff(Y, axis=0), axis=1) / np.diff(t)
+        assert speed(t, Y, smoothing=1).tobytes() == want.tobytes()

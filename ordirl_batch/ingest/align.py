@@ -26,7 +26,8 @@ def speed(t: np.ndarray, Y: np.ndarray, smoothing: int = DEFAULT_SMOOTHING) -> n
         Y: positions, shape ``(T, d)``.
         smoothing: moving-average window over the speed (1 = none).
     """
-    v = np.linalg.norm(np.diff(Y, axis=0), axis=1) / np.diff(t)
+    dY = np.diff(Y, axis=0)
+    v = np.sqrt(np.add.reduce(dY * dY, axis=1)) / np.diff(t)  # np.linalg.norm's own steps
     k = max(1, min(int(smoothing), v.shape[0]))
     if k > 1:
         v = np.convolve(v, np.ones(k) / k, mode="same")

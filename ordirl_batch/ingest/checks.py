@@ -21,14 +21,17 @@ RATE_FACTOR = 2.0
 MIN_FOR_RATE = 3
 
 
-def relative_error(Y: np.ndarray, W: np.ndarray, n_basis: int) -> np.ndarray:
+def relative_error(Y: np.ndarray, W: np.ndarray, n_basis: int,
+                   Y_hat: np.ndarray | None = None) -> np.ndarray:
     """Worst channel's reconstruction RMSE over the motion's range, per episode, ``(N,)``.
 
     Args:
         Y: aligned episodes ``(N, T, d)``; W: their weights ``(N, d * n_basis)``.
+        Y_hat: ``promp.trajectory`` of ``W`` on ``Y``'s phase grid, when the caller has it.
     """
     Y = np.asarray(Y, dtype=np.float64)
-    Y_hat = promp.trajectory(W, n_basis, Y.shape[2], phase=promp.phase_grid(Y.shape[1]))
+    if Y_hat is None:
+        Y_hat = promp.trajectory(W, n_basis, Y.shape[2], phase=promp.phase_grid(Y.shape[1]))
     rmse = np.sqrt(np.mean((Y_hat - Y) ** 2, axis=1))  # (N, d)
     span = (Y.max(axis=1) - Y.min(axis=1)).max(axis=1)  # (N,)
     return rmse.max(axis=1) / np.maximum(span, 1e-12)
@@ -46,11 +49,13 @@ def basis_needed(y: np.ndarray, n_basis: int, ridge: float,
 
 
 def fit_warnings(ids: Sequence[str], sources: Sequence[str], Y: np.ndarray, W: np.ndarray,
-                 n_basis: int, ridge: float, min_span: float = 0.0) -> list[str]:
+                 n_basis: int, ridge: float, min_span: float = 0.0,
+                 Y_hat: np.ndarray | None = None) -> list[str]:
     """One line per episode whose fit misses the motion (see module docstring); episodes whose
-    motion spans less than ``min_span`` (still ones, kept on purpose) are not judged."""
+    motion spans less than ``min_span`` (still ones, kept on purpose) are not judged.
+    ``Y_hat``: the fit's trajectories, when the caller has them (see :func:`relative_error`)."""
     out = []
-    rel = relative_error(Y, W, n_basis)
+    rel = relative_error(Y, W, n_basis, Y_hat)
     span = (Y.max(axis=1) - Y.min(axis=1)).max(axis=1)
     for k in np.flatnonzero((rel > REL_RMSE_WARN) & (span >= min_span)):
         head = (f"{sources[k]}: episode {ids[k]!r}: the ProMP fit with {n_basis} basis "
@@ -75,16 +80,27 @@ def rate_warnings(ids: Sequence[str], sources: Sequence[str], rates: Sequence[fl
     every = np.asarray([*other_rates, *rates], dtype=np.float64)
     if every.shape[0] < MIN_FOR_RATE:
         return []
-    n_old = len(other_rates)
+    positive = np.sort(every[every > 0])  # each episode's "others" are these less its own rate
     out = []
     for k, r in enumerate(rates):
-        others = np.delete(every, n_old + k)
-        others = others[others > 0]
-        if r <= 0 or not others.size:
+        if r <= 0 or positive.shape[0] < 2:
             continue
-        m = float(np.median(others))
+        m = _median_without(positive, float(r))
         if max(r / m, m / r) > RATE_FACTOR:
             out.append(f"{sources[k]}: episode {ids[k]!r} is sampled at {r:.4g} Hz, far from the "
                        f"others' median {m:.4g} Hz (x{max(r / m, m / r):.3g}): another recorder "
                        "setting, or a topic that dropped messages?")
     return out
+
+
+def _median_without(ascending: np.ndarray, value: float) -> float:
+    """``np.median`` of the sorted ``ascending`` with one occurrence of ``value`` removed (its
+    value, in O(log n) instead of O(n) per episode: the middle of what is left)."""
+    skip = int(np.searchsorted(ascending, value))  # the removed one: any of the equal values
+
+    def at(i: int) -> float:  # i-th value of what is left
+        return float(ascending[i if i < skip else i + 1])
+
+    n = ascending.shape[0] - 1
+    k = n // 2
+    return at(k) if n % 2 else (at(k - 1) + at(k)) / 2

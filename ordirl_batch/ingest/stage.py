@@ -138,9 +138,11 @@ def _new_rows(eps: list[EpisodeData], labels: list[Label | None], manifest: Mani
         # whichever batch it arrives in.
         Y = np.stack([dtw_align(y, reference, window=config.dtw_window) for y in Y])
     W = promp.fit_weights(Y, manifest.n_basis, ridge=config.ridge)  # Eq. (9), (N, d * B)
-    rmse = promp.reconstruction_rmse(Y, W, manifest.n_basis)
+    Y_hat = promp.trajectory(W, manifest.n_basis, Y.shape[2], n_steps=Y.shape[1])
+    rmse = np.sqrt(np.mean((Y_hat - Y) ** 2, axis=(1, 2)))  # promp.reconstruction_rmse
     warnings += fit_warnings([ep.episode_id for ep in eps], [ep.source for ep in eps], Y, W,
-                             manifest.n_basis, config.ridge, min_span=config.still_range)
+                             manifest.n_basis, config.ridge, min_span=config.still_range,
+                             Y_hat=Y_hat)
     return pl.DataFrame({
         "episode_id": [ep.episode_id for ep in eps],
         "source": [ep.source for ep in eps],
