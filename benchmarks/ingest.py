@@ -9,12 +9,16 @@ under /tmp (``--cache``) and reused. In ONE run, on the same files (page cache w
   mcap-ros2-support - ``make_reader(..., decoder_factories=[DecoderFactory()])`` and
                       ``iter_decoded_messages`` over every file, one process (the baseline);
   ceiling           - read each file's bytes, find its chunk records, decompress them; no
-                      record parsing, no decoding (one process, and two);
+                      record parsing, no CRC, no hash, no decoding (one process; and N
+                      processes from a pool started inside, as the local engine's: the
+                      like-with-like ceiling for ``--workers N``);
   local             - the whole ``ordirl ingest LOGS --labels ... --campaign ...`` command
                       (typer app, in this process), ``--engine local --workers N``;
   ray               - the same with ``--engine ray`` (a local Ray with this machine's cores is
-                      started and stopped inside the command), and with ``--ray-address`` of a
-                      Ray started beforehand (in another process, stopped afterwards);
+                      started and stopped inside the command; the command's ``engine:`` line
+                      gives the start and stop times, printed apart), and with
+                      ``--ray-address`` of a Ray started beforehand (in another process,
+                      stopped afterwards);
   peak memory       - ``ordirl ingest`` in a subprocess per engine, its whole process tree
                       sampled (the command's own RSS; the sums of RSS and of USS over the
                       command and all its descendants: pool workers, or Ray's gcs, raylet,
@@ -22,9 +26,11 @@ under /tmp (``--cache``) and reused. In ONE run, on the same files (page cache w
   ProMP fit         - 1,000 aligned demos (target < 1 s).
 
 Results of the engines are compared: dataset.parquet frame-equal (same row order) and manifest
-equal. Throughput is messages/s (1,251 messages a bag) and bags/s; ratios are to the baseline and
-to the one-process ceiling, from the same run. The load (``os.getloadavg``) is printed before and
-after: the machine's cores may be shared.
+equal. Throughput is messages/s (1,251 messages a bag) and bags/s; ratios are of wall times, to
+the baseline and to both ceilings, from the same run. CPU s (getrusage of this process and its
+waited-for children: not measurable for Ray, whose processes are not ours) gives the ratio that
+the machine's load does not change: the ceiling's CPU per bag over the command's. The load
+(``os.getloadavg``) is printed before and after: the machine's cores may be shared.
 """
 
 from __future__ import annotations
@@ -33,6 +39,8 @@ import argparse
 import csv
 import json
 import os
+import re
+import resource
 import shutil
 import statistics
 import struct
@@ -139,20 +147,47 @@ def ceiling(files: list[Path]) -> int:
 
 
 def ceiling_parallel(files: list[Path], workers: int) -> int:
-    parts = [files[i::workers] for i in range(workers)]
+    """:func:`ceiling` on ``workers`` processes (a pool started and stopped inside, as the local
+    engine's is), the files split into contiguous shares."""
+    size = -(-len(files) // workers)
+    parts = [files[i:i + size] for i in range(0, len(files), size)]
     with ProcessPoolExecutor(workers) as pool:
         return sum(pool.map(ceiling, parts))
 
 
+def cpu_now() -> float:
+    """CPU seconds of this process and of its children that have been waited for (getrusage:
+    microseconds, where ``os.times`` counts 10 ms ticks)."""
+    me = resource.getrusage(resource.RUSAGE_SELF)
+    kids = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
+
+
+def timed(fn, *args) -> tuple[float, float, object]:
+    """``(wall s, CPU s of this process and its waited-for children, fn's result)``."""
+    c0, t0 = cpu_now(), time.perf_counter()
+    out = fn(*args)
+    return time.perf_counter() - t0, cpu_now() - c0, out
+
+
 # --- ordirl ingest ---------------------------------------------------------------------------
-def ingest_in_process(logs: Path, labels: Path, campaign: Path, *args: str) -> float:
+def ingest_in_process(logs: Path, labels: Path, campaign: Path, *args: str) -> tuple[float, str]:
+    """The whole ``ordirl ingest`` command in this process: ``(wall s, its output)``."""
     t0 = time.perf_counter()
     result = CliRunner().invoke(app, ["ingest", str(logs), "--labels", str(labels),
                                       "--campaign", str(campaign), "--no-progress", *args])
     t = time.perf_counter() - t0
     if result.exit_code != 0:
         sys.exit(f"ingest {' '.join(args)} failed: {result.output}")
-    return t
+    return t, result.output
+
+
+def ray_costs(output: str) -> tuple[float, float] | None:
+    """``(start s, stop s)`` of the local Ray (or connect/disconnect of --ray-address) from the
+    command's ``engine:`` line (measured inside the command)."""
+    m = re.search(r"(?:started|connected) in ([\d.]+) s(?:,| and) (?:stopped|disconnected) in "
+                  r"([\d.]+) s", output)
+    return (float(m.group(1)), float(m.group(2))) if m else None
 
 
 class TreeRss:
@@ -314,32 +349,35 @@ def main(argv: list[str] | None = None) -> None:
     ceiling(files)  # warm the page cache
 
     times: dict[str, float] = {}
-    t0 = time.perf_counter()
-    n_msgs = ros2_decode(files)
-    times["mcap-ros2-support read+decode (1 process)"] = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    raw_bytes = ceiling(files)
-    times["ceiling: read + decompress (1 process)"] = t_ceil = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    ceiling_parallel(files, args.workers)
-    times[f"ceiling: read + decompress ({args.workers} processes)"] = time.perf_counter() - t0
+    cpus: dict[str, float] = {}  # CPU s of this process and its waited-for children (local)
+    key_base = "mcap-ros2-support read+decode (1 process)"
+    key_c1 = "ceiling: read + decompress (1 process)"
+    key_c2 = f"ceiling: read + decompress ({args.workers} processes)"
+    times[key_base], cpus[key_base], n_msgs = timed(ros2_decode, files)
+    times[key_c1], cpus[key_c1], raw_bytes = timed(ceiling, files)
+    times[key_c2], cpus[key_c2], _ = timed(ceiling_parallel, files, args.workers)
 
     work = Path(tempfile.mkdtemp(prefix="ordirl-bench-ingest-"))
     same = {}
     rss = {}
+    ray_cost: dict[str, tuple[float, float]] = {}
     try:
         key_local = f"ordirl ingest --engine local --workers {args.workers}"
-        times[key_local] = ingest_in_process(logs, labels, work / "local", "--workers",
-                                             str(args.workers))
+        c0 = cpu_now()
+        times[key_local], _ = ingest_in_process(logs, labels, work / "local", "--workers",
+                                                str(args.workers))
+        cpus[key_local] = cpu_now() - c0
         if not args.no_ray:
-            times["ordirl ingest --engine ray (starts a local Ray)"] = ingest_in_process(
-                logs, labels, work / "ray", "--engine", "ray")
+            key = "ordirl ingest --engine ray (starts a local Ray)"
+            times[key], out = ingest_in_process(logs, labels, work / "ray", "--engine", "ray")
+            ray_cost[key] = ray_costs(out)
             same["ray"] = same_results(work / "local", work / "ray")
             cluster, address = start_ray_cluster(os.cpu_count() or 1)
             try:
-                times["ordirl ingest --engine ray --ray-address (Ray running)"] = \
-                    ingest_in_process(logs, labels, work / "ray_addr", "--engine", "ray",
-                                      "--ray-address", address)
+                key = "ordirl ingest --engine ray --ray-address (Ray running)"
+                times[key], out = ingest_in_process(logs, labels, work / "ray_addr", "--engine",
+                                                    "ray", "--ray-address", address)
+                ray_cost[key] = ray_costs(out)
             finally:
                 cluster.stdin.close()
                 cluster.wait(60)
@@ -354,20 +392,37 @@ def main(argv: list[str] | None = None) -> None:
         shutil.rmtree(work, ignore_errors=True)
     load1 = os.getloadavg()
 
-    t_base = times["mcap-ros2-support read+decode (1 process)"]
+    t_base, t_c1, t_c2 = times[key_base], times[key_c1], times[key_c2]
     t_local = times[key_local]
     n = len(files)
     print(f"\n{n} bags, {n_msgs} messages, {raw_bytes / 1e6:.0f} MB decompressed\n")
-    print("| what | wall s | messages/s | bags/s | x mcap-ros2-support | x ceiling (1 proc) |")
-    print("|---|---:|---:|---:|---:|---:|")
+    print(f"| what | wall s | CPU s | messages/s | bags/s | x mcap-ros2-support | "
+          f"x ceiling (1 proc) | x ceiling ({args.workers} procs) |")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|")
     for name, t in times.items():
-        print(f"| {name} | {t:.2f} | {n_msgs / t:,.0f} | {n / t:,.1f} | {t_base / t:.2f} | "
-              f"{t_ceil / t:.2f} |")
-    print(f"\nlocal ingest: {t_base / t_local:.2f}x mcap-ros2-support (target >= 3), "
-          f"{t_ceil / t_local:.2f}x the one-process ceiling (target >= 0.5)")
+        cpu = f"{cpus[name]:.2f}" if name in cpus else "-"
+        print(f"| {name} | {t:.2f} | {cpu} | {n_msgs / t:,.0f} | {n / t:,.1f} | "
+              f"{t_base / t:.2f} | {t_c1 / t:.2f} | {t_c2 / t:.2f} |")
+    print(f"\nlocal ingest: {t_base / t_local:.2f}x mcap-ros2-support (target >= 3); wall "
+          f"{t_c1 / t_local:.2f}x the one-process ceiling and {t_c2 / t_local:.2f}x the "
+          f"{args.workers}-process ceiling (like with like: {args.workers} processes each; "
+          f"target >= 0.5); CPU {cpus[key_c1] / cpus[key_local]:.2f}x the ceiling's CPU "
+          f"(CPU s the ceiling needs per CPU s the command needs: independent of the load)")
+    print(f"CPU per bag: ceiling {cpus[key_c1] / n * 1e3:.3f} ms, ordirl ingest (command, all "
+          f"processes) {cpus[key_local] / n * 1e3:.3f} ms, mcap-ros2-support "
+          f"{cpus[key_base] / n * 1e3:.3f} ms")
     for name, t in times.items():
         if "--engine ray" in name:
-            print(f"{name}: wall {t / t_local:.2f}x local (target <= 1.3)")
+            cost = ray_cost.get(name)
+            if cost is None:
+                print(f"{name}: wall {t / t_local:.2f}x local (target <= 1.3)")
+                continue
+            start, stop = cost
+            what = "start" if "starts" in name else "connect"
+            print(f"{name}: wall {t / t_local:.2f}x local (target <= 1.3); of its {t:.2f} s, "
+                  f"Ray {what} {start:.2f} s + {'stop' if what == 'start' else 'disconnect'} "
+                  f"{stop:.2f} s, the rest {t - start - stop:.2f} s = "
+                  f"{(t - start - stop) / t_local:.2f}x local")
     for name, ok in same.items():
         print(f"identical to local ({name}): {'yes' if ok else 'NO'}")
     for engine, r in rss.items():

@@ -14,7 +14,10 @@ def test_quick_run_prints_every_figure(tmp_path, capsys):
     assert "40 bags, 50040 messages" in out  # 40 bags x 1,251 JointState messages, all decoded
     for row in ("mcap-ros2-support read+decode (1 process)", "ceiling: read + decompress",
                 "ordirl ingest --engine local --workers 2"):
-        assert re.search(rf"\| {re.escape(row)}[^|]* \| [\d.]+ \| [\d,]+ \|", out), row
+        assert re.search(rf"\| {re.escape(row)}[^|]* \| [\d.]+ \| [\d.]+ \| [\d,]+ \|",
+                         out), row  # wall s, CPU s, messages/s
+    assert re.search(r"CPU per bag: ceiling [\d.]+ ms, ordirl ingest \(command, all processes\) "
+                     r"[\d.]+ ms", out)
     assert "identical to local (local (subprocess)): yes" in out
     rss = re.search(r"command RSS (\d+) MiB", out)
     assert rss and 0 < int(rss.group(1)) < 1024

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -105,6 +106,23 @@ def test_an_unreachable_ray_address_is_one_line_not_a_hang(make_logs, tmp_path):
     assert time.monotonic() - t0 < 30 and not (tmp_path / "c").exists()
 
 
+def test_ray_engine_starts_and_stops_its_own_ray(make_logs, tmp_path):
+    """Without an address and with no Ray in the process, the engine starts a local Ray with
+    its options (no dashboard, small object store), reports what start and stop cost, and
+    stops it; the result is the local engine's."""
+    ray = pytest.importorskip("ray")
+    assert not ray.is_initialized()
+    logs = make_logs(n=6)
+    ours = ingest([logs], None, tmp_path / "ray", IngestConfig(engine="ray", progress=False))
+    assert not ray.is_initialized()
+    assert re.fullmatch(r"ray, \d+ task\(s\) on \d+ CPU\(s\); a local Ray started in "
+                        r"\d+\.\d\d s and stopped in \d+\.\d\d s", ours.engine_note)
+    local = ingest([logs], None, tmp_path / "local", IngestConfig(workers=2, progress=False))
+    assert local.engine_note is None
+    assert Campaign(tmp_path / "ray").read_dataset().equals(
+        Campaign(tmp_path / "local").read_dataset())
+
+
 @pytest.fixture(scope="module")
 def local_ray():
     """One local Ray (2 CPUs) for the module: the engine uses it and leaves it running."""
@@ -122,7 +140,9 @@ def test_ray_engine_equals_local(make_logs, tmp_path, local_ray):
     labels = logs / "labels.csv"
     local, remote = tmp_path / "local", tmp_path / "ray"
     ingest([logs], labels, local, IngestConfig(workers=2, progress=False))
-    ingest([logs], labels, remote, IngestConfig(engine="ray", progress=False))
+    report = ingest([logs], labels, remote, IngestConfig(engine="ray", progress=False))
+    assert report.engine_note == ("ray, 12 task(s) on 2 CPU(s); the Ray already running in "
+                                  "this process")
     a, b = Campaign(local).read_dataset(), Campaign(remote).read_dataset()
     assert a.height == 12 and a.equals(b)  # frame-equal, same row order
     assert json.loads((local / "manifest.json").read_text()) == \

@@ -91,5 +91,7 @@ def _print_report(r: IngestReport) -> None:
         f"{r.n_unlabelled}; partial: {r.n_partial})")
     if r.worst_rmse is not None:
         say(f"worst reconstruction RMSE: {r.worst_rmse[1]:.4g} ({r.worst_rmse[0]})")
+    if r.engine_note:
+        say(f"engine: {r.engine_note}")
     if not r.written:
         say("nothing changed")

@@ -147,6 +147,8 @@ class IngestReport:
             fits that miss the motion, sampling rates far apart).
         clock_notes: what the clock rule did (``io.clock``): zero stamps, skew, topics aligned.
         written: False when nothing changed (the campaign files were not rewritten).
+        engine_note: what the Ray engine cost besides the reading (its start and stop, or
+            connection); None for the local engine.
     """
 
     campaign_dir: Path
@@ -166,3 +168,4 @@ class IngestReport:
     topics: tuple[str, ...] = ()
     clock_notes: tuple[str, ...] = ()
     n_recordings: int = 0
+    engine_note: str | None = None

@@ -88,10 +88,13 @@ def _die_with_parent(parent: int) -> None:
     threading.Thread(target=watch, name="die-with-parent", daemon=True).start()
 
 
-def _local(fn, files: Sequence[Path], spec, workers: int) -> Iterator[tuple[int, list, object]]:
+def _local(fn, files: Sequence[Path], spec, workers: int,
+           stats: dict | None = None) -> Iterator[tuple[int, list, object]]:
     """Yield ``(batch index, results, error)`` as batches complete (in order when serial)."""
     workers = min(workers, os.cpu_count() or 1, max(1, len(files) // MIN_FILES_PER_WORKER))
     batches = _batches(files, workers)
+    if stats is not None:
+        stats.update(workers=workers, tasks=len(batches))
     if workers <= 1:
         for b, batch in enumerate(batches):
             yield b, *_run_batch(fn, batch, spec)
@@ -131,32 +134,49 @@ def _check_reachable(address: str) -> None:
                              f"({type(e).__name__}: {e})") from None
 
 
-def _ray(fn, files: Sequence[Path], spec,
-         address: str | None) -> Iterator[tuple[int, list, object]]:
+LOCAL_RAY_OBJECT_STORE = 128 * 2**20  # results are small (a batch of 64 episodes is ~0.5 MB)
+
+
+def _local_ray_options() -> dict:
+    """``ray.init`` options of the local Ray that ``--engine ray`` starts: this machine's cores,
+    no dashboard, no runtime environment, a small object store (Ray's default reserves 30% of
+    the RAM for it), errors only in the log, workers' output not forwarded."""
+    return dict(num_cpus=os.cpu_count() or 1, include_dashboard=False,
+                object_store_memory=LOCAL_RAY_OBJECT_STORE, logging_level=logging.ERROR,
+                log_to_driver=False)
+
+
+def _ray(fn, files: Sequence[Path], spec, address: str | None,
+         stats: dict | None = None) -> Iterator[tuple[int, list, object]]:
     try:
         import ray
     except ImportError:
         raise InputDataError("--engine ray needs Ray: pip install 'ordirl-batch[ray]'") from None
+    stats = {} if stats is None else stats
     started = False
     if not ray.is_initialized():
         if address:
             _check_reachable(address)
-        kwargs = dict(logging_level=logging.ERROR, log_to_driver=False)
+        # A local Ray started here reports nothing to Ray's usage statistics unless asked to.
+        os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
+        t0 = time.perf_counter()
         try:
             if address:
-                ray.init(address=address, **kwargs)
+                ray.init(address=address, logging_level=logging.ERROR, log_to_driver=False)
             else:
-                ray.init(num_cpus=os.cpu_count() or 1, include_dashboard=False, **kwargs)
+                ray.init(**_local_ray_options())
         except (ConnectionError, RuntimeError, ValueError) as e:
             where = f"the Ray cluster at {address!r}" if address else "a local Ray"
             raise InputDataError(f"cannot start or reach {where} ({e})") from None
         started = True
+        stats["ray_start_s" if not address else "ray_connect_s"] = time.perf_counter() - t0
     try:
         slots = max(1, int(ray.cluster_resources().get("CPU", 1)))
         task = ray.remote(num_cpus=1, max_retries=0)(_run_batch)
         fn_ref, spec_ref = ray.put(fn), ray.put(spec)
-        refs = {task.remote(fn_ref, batch, spec_ref): b
-                for b, batch in enumerate(_batches(files, slots))}
+        batches = _batches(files, slots)
+        stats.update(ray_cpus=slots, tasks=len(batches))
+        refs = {task.remote(fn_ref, batch, spec_ref): b for b, batch in enumerate(batches)}
         pending = list(refs)
         try:
             while pending:
@@ -168,14 +188,21 @@ def _ray(fn, files: Sequence[Path], spec,
                 ray.cancel(ref, force=True)
     finally:
         if started:
+            t0 = time.perf_counter()
             ray.shutdown()
+            stats["ray_stop_s" if not address else "ray_disconnect_s"] = time.perf_counter() - t0
 
 
 # --- the map ---------------------------------------------------------------------------------
 def map_files(fn: Callable[[Path, S], R], files: Sequence[Path], spec: S, *, workers: int = 2,
               progress: bool = True, description: str = "reading MCAP", engine: str = "local",
-              ray_address: str | None = None) -> list[R]:
+              ray_address: str | None = None, stats: dict | None = None) -> list[R]:
     """``[fn(f, spec) for f in files]`` on ``engine``, with a bar on stderr (see module doc).
+
+    ``stats``, when given, receives what the engine cost besides the work: for ``ray``,
+    ``ray_start_s``/``ray_stop_s`` (a local Ray started and stopped here) or
+    ``ray_connect_s``/``ray_disconnect_s`` (``ray_address``), ``ray_cpus``, ``tasks``; for
+    ``local``, ``workers`` and ``tasks``.
 
     Raises the OrdirlError of the first failing file in input order.
     """
@@ -187,9 +214,9 @@ def map_files(fn: Callable[[Path, S], R], files: Sequence[Path], spec: S, *, wor
     if not files:
         return []
     if engine == "local":
-        results = _local(fn, files, spec, workers)
+        results = _local(fn, files, spec, workers, stats)
     else:
-        results = _ray(fn, files, spec, ray_address)
+        results = _ray(fn, files, spec, ray_address, stats)
     if not progress:
         return _collect(results, None)
     columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),

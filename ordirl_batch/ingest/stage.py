@@ -9,6 +9,7 @@ updates its row; a changed recording (or segment) under a known id is an error.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -269,9 +270,10 @@ def ingest(paths: Sequence[str | Path], labels: str | Path | None, campaign_dir:
         n_phase=n_phase, n_basis=n_basis, rel_threshold=config.rel_threshold,
         min_samples=config.min_samples, still_range=config.still_range,
         allow_still=config.allow_still, max_chunk_bytes=config.max_chunk_bytes)
+    stats: dict = {}
     eps = map_files(process_task, new_tasks, spec, workers=config.workers,
                     progress=config.progress, engine=config.engine,
-                    ray_address=config.ray_address)
+                    ray_address=config.ray_address, stats=stats)
     note = None
     if manifest is None:
         first = eps[0]
@@ -311,8 +313,23 @@ def ingest(paths: Sequence[str | Path], labels: str | Path | None, campaign_dir:
                        [ep.rate_hz for ep in eps],
                        [] if old is None else old["rate_hz"].to_list()),
     )
-    return _report(camp, df, manifest, len(tasks), len(eps), changes, warnings, note, written,
-                   _grouped(eps, lambda ep: ep.clock_notes), len(sources))
+    report = _report(camp, df, manifest, len(tasks), len(eps), changes, warnings, note, written,
+                     _grouped(eps, lambda ep: ep.clock_notes), len(sources))
+    return dataclasses.replace(report, engine_note=_engine_note(stats))
+
+
+def _engine_note(stats: dict) -> str | None:
+    """One line on what the Ray engine cost besides the work (None for the local engine)."""
+    if "ray_cpus" not in stats:
+        return None
+    tasks = f"{stats['tasks']} task(s) on {stats['ray_cpus']} CPU(s)"
+    if "ray_start_s" in stats:
+        return (f"ray, {tasks}; a local Ray started in {stats['ray_start_s']:.2f} s and stopped "
+                f"in {stats.get('ray_stop_s', float('nan')):.2f} s")
+    if "ray_connect_s" in stats:
+        return (f"ray, {tasks}; connected in {stats['ray_connect_s']:.2f} s, disconnected in "
+                f"{stats.get('ray_disconnect_s', float('nan')):.2f} s")
+    return f"ray, {tasks}; the Ray already running in this process"
 
 
 def _report(camp: Campaign, df: pl.DataFrame, manifest: Manifest, n_files: int, n_new: int,
