@@ -29,11 +29,18 @@ class Source:
         episode_id: the folder's name (bag) or the file's stem (loose file).
         path: the bag folder or the ``.mcap`` file.
         bag: the files to read in order (one for a loose file) and ``metadata.yaml``'s topics.
+        resolved: ``path.resolve()``, when discovery knew it cheaply (a folder's files: the
+            folder resolved once); see :meth:`real_path`.
     """
 
     episode_id: str
     path: Path
     bag: BagInfo
+    resolved: Path | None = None
+
+    def real_path(self) -> Path:
+        """The absolute path with symbolic links resolved (``path.resolve()``)."""
+        return self.resolved if self.resolved is not None else self.path.resolve()
 
     @property
     def is_bag(self) -> bool:
@@ -44,8 +51,8 @@ def _bag(folder: Path) -> Source:
     return Source(folder.name, folder, read_bag_info(folder))
 
 
-def _loose(f: Path) -> Source:
-    return Source(f.stem, f, BagInfo(f, (f,)))
+def _loose(f: Path, resolved: Path | None = None) -> Source:
+    return Source(f.stem, f, BagInfo(f, (f,)), resolved)
 
 
 def _search(root: Path) -> list[Source]:
@@ -60,14 +67,19 @@ def _search(root: Path) -> list[Source]:
         if folder != root and (folder / MANIFEST_FILE).is_file():
             dirs[:] = []  # a campaign or a proposal batch, not recordings
             continue
+        real = None  # the folder resolved once, not each file
         for f in sorted(files):
             path = folder / f
             if path.suffix.lower() != ".mcap":  # .mcap, .MCAP, .Mcap ...
                 continue
-            if path.is_symlink() and not path.exists():
-                raise McapInputError(f"broken symbolic link (to {os.readlink(path)})", path)
-            if path.is_file():
-                found.append(_loose(path))
+            if path.is_symlink():
+                if not path.exists():
+                    raise McapInputError(f"broken symbolic link (to {os.readlink(path)})", path)
+                if path.is_file():
+                    found.append(_loose(path))
+            elif path.is_file():
+                real = folder.resolve() if real is None else real
+                found.append(_loose(path, real / f))
     return found
 
 

@@ -85,7 +85,7 @@ class EpisodeTask:
     def label(self) -> str:
         """The ``source`` column: the path, with ``#t=start,end`` for a segment (W3C media
         fragment syntax)."""
-        where = str(self.source.path.resolve())
+        where = str(self.source.real_path())
         if self.window is None:
             return where
         return f"{where}#t={self.window[0]:g},{self.window[1]:g}"

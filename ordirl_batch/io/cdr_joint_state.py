@@ -279,12 +279,14 @@ def decode_joint_states(block: MessageBlock, path: str | Path) -> JointStates:
 
 def _values(lay: _Layout, rows: np.ndarray) -> tuple[np.ndarray, list[np.ndarray]]:
     """Stamps ``(m,)`` int64 and the position, velocity and effort arrays ``(m, len)`` float64
-    of the messages ``rows (m, L)`` of layout ``lay`` (each array a copy of its own)."""
+    of the messages ``rows (m, L)`` of layout ``lay``. Positions are a copy of their own;
+    velocities and efforts (which ingest does not use) stay read-only views of the payloads
+    when their byte order is the machine's."""
     e = "<" if lay.little else ">"
     sec = rows[:, 4:8].view(e + "i4")[:, 0].astype(np.int64)
     nsec = rows[:, 8:12].view(e + "u4")[:, 0].astype(np.int64)
-    arrs = [rows[:, off:off + 8 * c].view(e + "f8").astype(np.float64) if c else
-            np.zeros((rows.shape[0], 0)) for off, c in lay.arrays]
+    arrs = [rows[:, off:off + 8 * c].view(e + "f8").astype(np.float64, copy=j == 0) if c else
+            np.zeros((rows.shape[0], 0)) for j, (off, c) in enumerate(lay.arrays)]
     return sec * _NS + nsec, arrs
 
 

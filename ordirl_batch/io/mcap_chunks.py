@@ -25,6 +25,7 @@ message that uses them), so the summary is never needed.
 
 from __future__ import annotations
 
+import functools
 import io
 import os
 import struct
@@ -241,6 +242,15 @@ def scan_file(path: str | Path, keep: KeepFn | None = None, *,
     return scan
 
 
+@functools.lru_cache(maxsize=256)
+def _parsed(op: int, body: bytes) -> Schema | Channel:
+    """A Schema or Channel record parsed by mcap's record classes, once per distinct record
+    (recordings of one recorder repeat the same few: parsed once per process, not per file;
+    the records are shared, never changed)."""
+    stream = ReadDataStream(io.BytesIO(body))
+    return Schema.read(stream) if op == Opcode.SCHEMA else Channel.read(stream)
+
+
 def _hash_file(h, f) -> None:
     """Feed ``h`` the bytes of the open file ``f`` in blocks of 1 MiB."""
     for block in iter(lambda: f.read(1 << 20), b""):
@@ -313,14 +323,14 @@ class _FileReader:
                 payloads.append(body[_MSG_HEAD:])
                 times.append(log_time)
                 return
-            stream = ReadDataStream(io.BytesIO(body))
             if op == Opcode.SCHEMA:
-                s = Schema.read(stream)
+                s = _parsed(op, bytes(body))
                 self.scan.schemas[s.id] = s
             elif op == Opcode.CHANNEL:
-                c = Channel.read(stream)
+                c = _parsed(op, bytes(body))
                 self.scan.channels[c.id] = c
             elif op == Opcode.METADATA:
+                stream = ReadDataStream(io.BytesIO(body))
                 m = Metadata.read(stream)
                 self.scan.metadata[m.name] = dict(m.metadata)
         except McapInputError:
