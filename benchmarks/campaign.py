@@ -70,16 +70,19 @@ def _ingest_config(family):
 def _propose(campaign: Path, mode: str, seed: int, iteration: int, quick: bool) -> list[Path]:
     from ordirl_batch.acquisition.top_tier import TopTierOptions
     from ordirl_batch.acquisition.ucb import UcbOptions
-    from ordirl_batch.propose.config import ProposeConfig
+    from ordirl_batch.propose.config import DEFAULT_LAMBDA, ProposeConfig
     from ordirl_batch.propose.stage import propose
 
     ucb = UcbOptions(n_candidates=256, n_starts=1, maxiter=10) if quick else UcbOptions()
-    mode, _, opts = mode.partition(":")  # "top:separation=0.2;criterion=mean" (tuning variants)
-    kw = {k: v if k == "criterion" else int(v) if k.startswith("n_") else float(v)
-          for k, v in (item.split("=") for item in opts.split(";") if item)}
+    # Tuning variants: "top:separation=0.2;saturation=0.9;landing=0", "explore:lambda=0.3".
+    mode, _, opts = mode.partition(":")
+    kw = dict(item.split("=") for item in opts.split(";") if item)
+    lambda_ = float(kw.pop("lambda", DEFAULT_LAMBDA))
+    kw = {k: v if k == "criterion" else int(v) if k.startswith("n_") else bool(int(v))
+          if k == "landing" else None if v == "none" else float(v) for k, v in kw.items()}
     top = TopTierOptions(**({"n_candidates": 512} if quick else {}) | kw)
     report = propose(campaign, ProposeConfig(mode=mode, n=BATCH, seed=seed * 1000 + iteration,
-                                             progress=False, ucb=ucb, top=top))
+                                             progress=False, ucb=ucb, top=top, lambda_=lambda_))
     return sorted(report.directory.glob("*.mcap"))
 
 
@@ -139,7 +142,7 @@ def run_method(method: str, base: Path, work: Path, family, seed: int, iteration
                      "regret": family.optimum - best, "top_share": float(np.mean(k == 2)),
                      "rewards": r.tolist(), "tiers": k.tolist()})
     result = {"rows": rows, "elapsed_s": time.perf_counter() - t0}
-    if evals is not None and method in MODEL_MSE_METHODS:
+    if evals is not None and method.partition(":")[0] in MODEL_MSE_METHODS:
         fit_campaign(camp, _fit_config(family, seed, quick))
         result["model_mse"] = _model_mse(camp, *evals)
     shutil.rmtree(camp, ignore_errors=True)
@@ -159,7 +162,7 @@ def run_seed(family_name: str, seed: int, methods: Sequence[str], iterations: in
     ingest([demos], labels, base, _ingest_config(family))
     fit_campaign(base, _fit_config(family, seed, quick))
     _, r0, k0 = read_truth(demos)
-    need_eval = any(m in MODEL_MSE_METHODS for m in methods)
+    need_eval = any(m.partition(":")[0] in MODEL_MSE_METHODS for m in methods)
     n_eval = max(8, N_EVAL[family_name] // (8 if quick else 1))
     evals = _eval_points(base, family, n_eval, seed) if need_eval else None
     out = {"seed": seed, "demos": {"mean": float(r0.mean()), "best": float(r0.max()),

@@ -24,6 +24,7 @@ the optimum is ``C - 0.5``), the fold's own unit.
 from __future__ import annotations
 
 import csv
+import functools
 import io
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -153,6 +154,10 @@ class ViaPointFamily(SyntheticFamily):
     n_steps: int = 401
 
     def _instance(self) -> dict:
+        return self._drawn
+
+    @functools.cached_property
+    def _drawn(self) -> dict:
         rng = np.random.default_rng([self.seed, 1])
         d = len(self.channels)
         s = np.linspace(0, 1, self.n_steps)
@@ -197,8 +202,8 @@ class ViaPointFamily(SyntheticFamily):
             r -= (((y - t) / sc) ** 2).sum(1)
         return r
 
-    @property
-    def bounds(self) -> tuple[float, float]:
+    @functools.cached_property
+    def bounds(self) -> tuple[float, float]:  # 4000 draws: computed once per instance
         r = self.raw_reward(self.trajectories(4000, np.random.default_rng([self.seed, 2])))
         return 3.0 * float(np.quantile(r, 0.9)), 0.0  # Eq. (10): top tier = r > r_min / 3
 

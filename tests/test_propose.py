@@ -68,6 +68,30 @@ def test_clipping_flags_the_channels_it_changed():
     assert out[0, 1, 0] == 1.0 and np.array_equal(out[1], Y[1])
 
 
+def test_executed_weights_are_the_refit_of_the_clipped_motion():
+    from ordirl_batch import promp
+    from ordirl_batch.propose.decode import executed_weights
+
+    B, t = 6, Timing(rate_hz=50.0, duration_s=2.0)
+    rng = np.random.default_rng(0)
+    W = rng.normal(0, 0.3, size=(3, 2 * B))
+    lim = JointLimits(np.array([-5.0, -5.0]), np.array([5.0, 5.0]), "data")
+    # Inside the limits a plan comes back as itself (the basis fit is exact up to the ridge).
+    np.testing.assert_allclose(executed_weights(W, B, 2, t, lim), W, atol=1e-4)
+    # Two plans that differ only beyond a limit come back as one motion: the clipped one.
+    tight = JointLimits(np.array([-5.0, -5.0]), np.array([5.0, 0.0]), "data")
+    high = W[:1].copy()
+    high[0, B:] = 1.0  # channel 1 sits at 1 (above the limit 0) throughout
+    higher = high.copy()
+    higher[0, B:] = 2.0
+    out = executed_weights(np.vstack([high, higher]), B, 2, t, tight, chunk=1)
+    np.testing.assert_allclose(out[0], out[1], atol=1e-12)
+    Y = np.clip(promp.trajectory(high, B, 2, n_steps=t.n_steps), tight.lower, tight.upper)
+    np.testing.assert_allclose(out[0], promp.fit_weights(Y, B)[0], atol=1e-12)
+    np.testing.assert_allclose(promp.trajectory(out[:1], B, 2, n_steps=t.n_steps)[0, :, 1], 0.0,
+                               atol=1e-5)
+
+
 def test_timing_steps_and_times():
     t = Timing(rate_hz=100.0, duration_s=2.0)
     assert t.n_steps == 201

@@ -10,6 +10,7 @@ from ordirl_batch.acquisition.top_tier import (
     TopTierOptions,
     lengthscales,
     p_top,
+    pick_batch,
     select_top_batch,
     trust_region,
 )
@@ -60,3 +61,41 @@ def test_bad_input_is_refused(bowl_model):
         select_top_batch(m.gp, m.box, m.X, m.y, 0)
     with pytest.raises(InputDataError):
         TopTierOptions(radius=0.0)
+
+
+def test_saturated_candidates_are_ranked_by_the_latent_mean(bowl_model):
+    m = bowl_model
+    C = m.box.from_unit(np.random.default_rng(4).uniform(size=(400, 2)))
+    ls = lengthscales(m.gp, 2, m.box)
+    mean, _ = m.gp.predict(C)
+    pt = p_top(m.gp, C)
+    sat = float(np.quantile(pt, 0.8))  # a fifth of the candidates are "sure"
+    batch, index = pick_batch(m.gp, C, 3, ls, TopTierOptions(separation=1e-9, saturation=sat))
+    sure = np.flatnonzero(pt >= sat)
+    # With a negligible separation the picks are the three highest means among the sure candidates.
+    np.testing.assert_array_equal(index, sure[np.argsort(mean[sure])[::-1][:3]])
+    assert batch.picks[0].mu == pytest.approx(mean[sure].max())
+    # Without saturation the first pick is the most probable top-tier candidate, which is not
+    # the same rule (on this model the two first picks differ).
+    _, plain = pick_batch(m.gp, C, 1, ls, TopTierOptions(separation=0.0, saturation=None))
+    assert plain[0] == int(np.argmax(pt)) and plain[0] != index[0]
+
+
+def test_identical_candidates_are_never_picked_twice(bowl_model):
+    m = bowl_model
+    C = m.box.from_unit(np.random.default_rng(6).uniform(size=(50, 2)))
+    C = np.vstack([C, C, C])  # every plan three times, as plans clipped onto one motion are
+    _, index = pick_batch(m.gp, C, 5, lengthscales(m.gp, 2, m.box),
+                          TopTierOptions(separation=0.01))
+    assert len({tuple(C[i]) for i in index}) == 5
+
+
+def test_a_full_region_gives_closer_picks_not_repeats(bowl_model):
+    m = bowl_model
+    ls = lengthscales(m.gp, 2, m.box)
+    # 64 candidates within a hundredth of a lengthscale: no two are 0.2 lengthscales apart.
+    C = np.array([0.3, -0.2]) + 0.01 * ls * np.random.default_rng(7).uniform(size=(64, 2))
+    batch, index = pick_batch(m.gp, C, 5, ls, TopTierOptions(separation=0.2))
+    assert len(set(index.tolist())) == 5
+    d = np.linalg.norm((batch.Z[:, None] - batch.Z[None]) / ls, axis=2)
+    assert d[np.triu_indices(5, 1)].min() > 0

@@ -38,6 +38,8 @@ from ordirl_batch.errors import InputDataError
 DEFAULT_RADIUS = 0.25  # trust region margin around the best episodes, in reward lengthscales
 DEFAULT_SEPARATION = 0.2  # smallest distance between two picks, in reward lengthscales
 DEFAULT_MIXTURES = 256  # candidates from mixtures of the elites' weights (mixtures.py)
+MAX_HALVINGS = 10  # of the separation, when the region is full (pick_batch)
+DEFAULT_SATURATION: float | None = None  # p_top above which candidates are ranked by the mean
 
 
 CRITERIA = ("p_top", "mean")
@@ -47,21 +49,26 @@ CRITERIA = ("p_top", "mean")
 class TopTierOptions:
     """``n_candidates`` Sobol points scored; ``radius`` and ``separation`` in lengthscales;
     ``criterion``: ``p_top`` (the probability of the top tier) or ``mean`` (the latent reward's
-    posterior mean, kappa = 0)."""
+    posterior mean, kappa = 0); ``saturation``: see :func:`pick_batch`; ``landing``: score each
+    candidate where its execution lands (``propose._select_top``), not where it is."""
 
     n_candidates: int = 4096
     radius: float = DEFAULT_RADIUS
     separation: float = DEFAULT_SEPARATION
     criterion: str = "p_top"
     n_mixtures: int = DEFAULT_MIXTURES
+    saturation: float | None = DEFAULT_SATURATION
+    landing: bool = True
 
     def __post_init__(self) -> None:
         if self.criterion not in CRITERIA:
             raise InputDataError(f"criterion must be one of {CRITERIA}, got {self.criterion!r}")
         if (self.n_candidates < 0 or not self.radius > 0 or not self.separation >= 0
-                or self.n_mixtures < 0):
+                or self.n_mixtures < 0
+                or (self.saturation is not None and not 0 < self.saturation <= 1)):
             raise InputDataError(f"bad top-tier options: n_candidates={self.n_candidates}, "
-                                 f"radius={self.radius}, separation={self.separation}")
+                                 f"radius={self.radius}, separation={self.separation}, "
+                                 f"saturation={self.saturation}")
 
 
 def lengthscales(model, q: int, box: SearchBox) -> np.ndarray:
@@ -87,54 +94,103 @@ def p_top(model, Z: np.ndarray) -> np.ndarray:
     return np.asarray(model.predict_proba(np.atleast_2d(Z)))[:, -1]
 
 
+def region_candidates(model, box: SearchBox, Z: np.ndarray, y: np.ndarray, *, seed: int = 0,
+                      options: TopTierOptions | None = None) -> tuple[np.ndarray, SearchBox]:
+    """Scrambled Sobol points ``(m, q)`` of the trust region of the best tier of ``y`` (tiers of
+    the labelled latent points ``Z (N, q)``), and the region."""
+    options = options or TopTierOptions()
+    Z = np.atleast_2d(np.asarray(Z, dtype=np.float64))
+    y = np.asarray(y)
+    if Z.shape[0] == 0 or Z.shape[0] != y.shape[0]:
+        raise InputDataError(f"top-tier batch: need labelled points, got {Z.shape[0]} points, "
+                             f"{y.shape[0]} labels")
+    ls = lengthscales(model, box.dim, box)
+    region = trust_region(box, Z[y == y.max()], ls, options.radius)
+    if options.n_candidates == 0:
+        return np.zeros((0, box.dim)), region
+    m = 1 << int(np.ceil(np.log2(max(options.n_candidates, 2))))
+    sobol = torch.quasirandom.SobolEngine(region.dim, scramble=True, seed=int(seed) % (1 << 62))
+    return region.from_unit(sobol.draw(m, dtype=torch.float64).numpy()), region
+
+
+def pick_batch(model, C: np.ndarray, n: int, ls: np.ndarray,
+               options: TopTierOptions | None = None) -> tuple[BatchResult, np.ndarray]:
+    """``n`` picks among the candidate latent points ``C (m, q)``, greedily: each the best
+    remaining candidate at least ``separation`` lengthscales from the earlier picks. When no
+    candidate is that far from them, the separation halves (up to ``MAX_HALVINGS`` times) rather
+    than letting the best candidate be picked again: a repeat spent a proposal of the batch on
+    a motion the batch already holds (the trust region of one best episode in a 1-D latent
+    space holds three picks at 0.2 lengthscales, and the 4th and 5th were the 1st and 2nd).
+
+    "Best": the highest ``p_top`` (criterion ``p_top``) or latent mean (``mean``). With
+    ``saturation`` set, candidates whose ``p_top`` reaches it come first, ordered among
+    themselves by the latent mean: once the model is sure of the top tier in many places, the
+    tier probability no longer tells them apart, while the mean still says how far inside the
+    top tier's region (away from the lower tiers' episodes) a candidate lies.
+
+    Returns the batch (``kappa`` 0, ``ucb`` the mean) and each pick's row of ``C`` ``(n,)``.
+    """
+    options = options or TopTierOptions()
+    C = np.atleast_2d(np.asarray(C, dtype=np.float64))
+    if n < 1 or C.shape[0] == 0:
+        raise InputDataError(f"top-tier batch: need n >= 1 and candidates, got n={n}, "
+                             f"{C.shape[0]} candidates")
+    mean, var = model.predict(C)
+    proba = np.asarray(model.predict_proba(C))
+    pt = proba[:, -1]
+    if options.criterion == "mean":
+        first, second = np.zeros(C.shape[0]), mean
+    elif options.saturation is not None:
+        sat = pt >= options.saturation
+        first, second = sat.astype(np.float64), np.where(sat, mean, pt)
+    else:
+        first, second = np.zeros(C.shape[0]), pt
+    order = np.lexsort((second, first))[::-1]  # best first
+    gap = np.full(C.shape[0], np.inf)  # each candidate's distance to the nearest pick
+    picks, index = [], []
+    for s in range(n):
+        sep = options.separation
+        free = gap >= sep
+        while not free.any() and sep > options.separation * 2.0 ** -MAX_HALVINGS:
+            sep /= 2  # a small region (one best episode, a 1-D latent space) is full: closer
+            free = gap >= sep
+        if not free.any():  # every candidate is a pick already: only then a repeat
+            free = np.ones(C.shape[0], dtype=bool)
+        i = int(order[free[order]][0])
+        index.append(i)
+        picks.append(BatchPick(index=s, z=C[i].copy(), mu=float(mean[i]),
+                               sigma=float(np.sqrt(max(var[i], 0.0))), kappa=0.0,
+                               ucb=float(mean[i]), believed_tier=int(np.argmax(proba[i]))))
+        gap = np.minimum(gap, np.linalg.norm((C - C[i]) / ls, axis=1))
+    return (BatchResult(picks=tuple(picks), Z=np.stack([p.z for p in picks])),
+            np.asarray(index, dtype=np.int64))
+
+
 def select_top_batch(model, box: SearchBox, Z: np.ndarray, y: np.ndarray, n: int, *,
                      seed: int = 0, options: TopTierOptions | None = None,
                      extra: np.ndarray | None = None
                      ) -> tuple[BatchResult, SearchBox, np.ndarray]:
-    """``n`` picks maximising ``p_top`` in the trust region of the best tier of ``y``.
+    """``n`` picks maximising ``p_top`` in the trust region of the best tier of ``y``, each
+    candidate scored where it is (``propose`` scores each where its execution lands instead).
 
     Args:
         model: the fitted reward model (``predict``, ``predict_proba``).
         box: the search box.
         Z: latent points of the labelled episodes ``(N, q)``; y: their tiers ``(N,)``.
         n: batch size.
-        extra: more candidates ``(k, q)`` scored first (the projected elite mixtures).
+        extra: more candidates ``(k, q)`` scored first.
 
     Returns:
-        The batch (``kappa`` 0 and ``ucb`` the mean: no UCB is involved), the trust region, and
-        each pick's index into ``[extra; trust-region candidates]`` ``(n,)``.
+        The batch, the trust region, and each pick's index into ``[extra; trust-region
+        candidates]`` ``(n,)``.
     """
     options = options or TopTierOptions()
-    Z = np.atleast_2d(np.asarray(Z, dtype=np.float64))
-    y = np.asarray(y)
-    if n < 1 or Z.shape[0] == 0 or Z.shape[0] != y.shape[0]:
-        raise InputDataError(f"top-tier batch: need n >= 1 and labelled points, got n={n}, "
-                             f"{Z.shape[0]} points, {y.shape[0]} labels")
-    ls = lengthscales(model, box.dim, box)
-    region = trust_region(box, Z[y == y.max()], ls, options.radius)
-    C = np.zeros((0, box.dim))
-    if options.n_candidates > 0:
-        m = 1 << int(np.ceil(np.log2(max(options.n_candidates, 2))))
-        sobol = torch.quasirandom.SobolEngine(region.dim, scramble=True,
-                                              seed=int(seed) % (1 << 62))
-        C = region.from_unit(sobol.draw(m, dtype=torch.float64).numpy())
+    if n < 1:
+        raise InputDataError(f"top-tier batch: need n >= 1, got n={n}")
+    C, region = region_candidates(model, box, Z, y, seed=seed, options=options)
     if extra is not None and len(extra):
         C = np.vstack([np.asarray(extra, dtype=np.float64).reshape(-1, box.dim), C])
     if C.shape[0] == 0:
         raise InputDataError("top-tier batch: no candidates (n_candidates = 0 and no mixtures)")
-    mean, var = model.predict(C)
-    score = p_top(model, C) if options.criterion == "p_top" else mean
-    free = np.ones(C.shape[0], dtype=bool)
-    picks, index = [], []
-    for s in range(n):
-        if not free.any():  # the region is full at this separation: allow repeats
-            free[:] = True
-        i = int(np.flatnonzero(free)[np.argmax(score[free])])
-        index.append(i)
-        picks.append(BatchPick(index=s, z=C[i].copy(), mu=float(mean[i]),
-                               sigma=float(np.sqrt(max(var[i], 0.0))), kappa=0.0,
-                               ucb=float(mean[i]), believed_tier=int(
-                                   np.argmax(model.predict_proba(C[i:i + 1])[0]))))
-        free &= np.linalg.norm((C - C[i]) / ls, axis=1) >= options.separation
-    return (BatchResult(picks=tuple(picks), Z=np.stack([p.z for p in picks])), region,
-            np.asarray(index, dtype=np.int64))
+    batch, index = pick_batch(model, C, n, lengthscales(model, box.dim, box), options)
+    return batch, region, index

@@ -71,3 +71,19 @@ def decode_weights(W: np.ndarray, n_basis: int, n_dofs: int, timing: Timing,
         return Decoded(W, Y, np.zeros((Y.shape[0], n_dofs), dtype=bool))
     Y, clipped = limits.clip(Y)
     return Decoded(W, Y, clipped)
+
+
+def executed_weights(W: np.ndarray, n_basis: int, n_dofs: int, timing: Timing,
+                     limits: JointLimits | None, ridge: float = promp.DEFAULT_RIDGE,
+                     chunk: int = 512) -> np.ndarray:
+    """The weights ``(n, D)`` that ``ingest`` would give an exactly tracked execution of the
+    plans ``W (n, D)``: each trajectory at the proposals' timing, clipped to the limits, fitted
+    again (Eq. 9). A plan that stays inside the limits comes back as itself (up to the ridge);
+    one that is clipped comes back as the motion the robot really makes, which two plans
+    clipped against the same limit share. ``chunk`` rows at a time (memory)."""
+    W = np.asarray(W, dtype=np.float64)
+    out = np.empty_like(W)
+    for a in range(0, W.shape[0], chunk):
+        Y = decode_weights(W[a:a + chunk], n_basis, n_dofs, timing, limits).Y
+        out[a:a + chunk] = promp.fit_weights(Y, n_basis, ridge=ridge)
+    return out

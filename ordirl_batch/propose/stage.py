@@ -24,7 +24,12 @@ from ordirl_batch.campaign import Campaign, tier_index, writes_campaign
 from ordirl_batch.errors import CampaignError
 from ordirl_batch.propose import limits as joint_limits
 from ordirl_batch.propose.config import UCB_MODES, ProposeConfig, ProposeReport
-from ordirl_batch.propose.decode import decode_latent, decode_weights, timing_from_dataset
+from ordirl_batch.propose.decode import (
+    decode_latent,
+    decode_weights,
+    executed_weights,
+    timing_from_dataset,
+)
 from ordirl_batch.propose.export import (
     check_writable,
     controller_layout,
@@ -84,7 +89,8 @@ def propose(campaign_dir: str | Path, config: ProposeConfig | None = None) -> Pr
         batch = _select(fitted.reward, box, _kappa_rule(config, Z[y >= 0], box), config)
         region = None
     else:
-        batch, region, W_picked = _select_top(fitted, df, box, config)
+        batch, region, W_picked = _select_top(fitted, df, box, config, timing, limits,
+                                              manifest)
     # Every proposal's probability of the top tier, under the fitted model (no believed labels).
     top = p_top(fitted.reward, batch.Z)
     lambda_ = config.lambda_ if config.mode == "explore" else None
@@ -143,22 +149,40 @@ def propose(campaign_dir: str | Path, config: ProposeConfig | None = None) -> Pr
                          labels_template=folder / "labels_template.csv")
 
 
-def _select_top(fitted: Any, df: Any, box: SearchBox, config: ProposeConfig):
-    """Modes top / best: elite mixtures (projected into the latent space) and trust-region points,
-    scored by the probability of the top tier; returns the batch, the region and the weights."""
+def _select_top(fitted: Any, df: Any, box: SearchBox, config: ProposeConfig, timing: Any,
+                limits: Any, manifest: Any):
+    """Modes top / best: candidate plans are elite mixtures (weights) and decoded trust-region
+    points; each is scored, and kept apart from the other picks, where its execution lands in
+    the latent space: its trajectory clipped to the limits, fitted again and projected (the
+    point its label will be given at). Scoring a trust-region point where it is, not where it
+    lands, trusted the reward model's variance in a gap between clusters of demonstrations,
+    whose points decode to motions that the limits clip onto the edge of a cluster; and two
+    plans clipped onto the same motion were a duplicate that the separation, measured at the
+    points themselves, let through. Returns the batch, the region and the plans' weights."""
+    from ordirl_batch.acquisition.top_tier import lengthscales, pick_batch, region_candidates
+    from ordirl_batch.model.latent import PROJECT_MAX_ITER
+
     Z, y = np.asarray(fitted.Z, dtype=np.float64), np.asarray(fitted.y)
     lab = y >= 0
     W = np.asarray(df["weights"].to_numpy(), dtype=np.float64).reshape(df.height, -1)
     mu, _ = fitted.reward.predict(Z[lab])
     rng = np.random.default_rng([config.seed, 10])
     W_mix = elite_mixtures(W[lab], y[lab], mu, config.top.n_mixtures, rng)
-    Z_mix = fitted.gplvm.project(W_mix) if fitted.gplvm is not None else W_mix
-    batch, region, index = select_top_batch(fitted.reward, box, Z[lab], y[lab], config.n,
-                                            seed=config.seed, options=config.top, extra=Z_mix)
-    from_mix = index < W_mix.shape[0]
-    W_out = fitted.decode(batch.Z)[0]
-    W_out[from_mix] = W_mix[index[from_mix]]
-    return batch, region, W_out
+    Z_region, region = region_candidates(fitted.reward, box, Z[lab], y[lab], seed=config.seed,
+                                         options=config.top)
+    W_plan = np.vstack([W_mix, fitted.decode(Z_region)[0]])
+    if W_plan.shape[0] == 0:
+        raise CampaignError("top-tier batch: no candidates (n_candidates = 0 and no mixtures)")
+    if config.top.landing:
+        W_exec = executed_weights(W_plan, manifest.n_basis, manifest.n_dofs, timing, limits)
+        Z_land = (fitted.gplvm.project(W_exec, PROJECT_MAX_ITER) if fitted.gplvm is not None
+                  else W_exec)
+    else:  # session 1's rule (kept for the benchmark): mixtures projected, region points as is
+        Z_mix = fitted.gplvm.project(W_mix) if fitted.gplvm is not None else W_mix
+        Z_land = np.vstack([Z_mix, Z_region])
+    batch, index = pick_batch(fitted.reward, Z_land, config.n,
+                              lengthscales(fitted.reward, box.dim, box), config.top)
+    return batch, region, W_plan[index]
 
 
 def _select(model: Any, box: SearchBox, rule: KappaRule, config: ProposeConfig):
