@@ -49,7 +49,7 @@ from benchmarks.common import (
 )
 
 N_DEMOS, BATCH = 20, 5
-DEFAULT_METHODS = ("exploit", "explore", "random", "elite", "cem", "qeubo")
+DEFAULT_METHODS = ("top", "exploit", "explore", "random", "elite", "cem", "qeubo")
 MODEL_MSE_METHODS = ("explore", "random")
 N_EVAL = {"via": 512, "projectile": 256, "fold": 32}
 
@@ -78,9 +78,10 @@ def _propose(campaign: Path, mode: str, seed: int, iteration: int, quick: bool) 
     mode, _, opts = mode.partition(":")
     kw = dict(item.split("=") for item in opts.split(";") if item)
     lambda_ = float(kw.pop("lambda", DEFAULT_LAMBDA))
+    flags = ("landing", "novel")
     kw = {k: v if k == "criterion" else int(v) if k.startswith("n_") else bool(int(v))
-          if k == "landing" else None if v == "none" else float(v) for k, v in kw.items()}
-    top = TopTierOptions(**({"n_candidates": 512} if quick else {}) | kw)
+          if k in flags else None if v == "none" else float(v) for k, v in kw.items()}
+    top = TopTierOptions(**kw)
     report = propose(campaign, ProposeConfig(mode=mode, n=BATCH, seed=seed * 1000 + iteration,
                                              progress=False, ucb=ucb, top=top, lambda_=lambda_))
     return sorted(report.directory.glob("*.mcap"))
@@ -241,7 +242,8 @@ def main(argv: Sequence[str] | None = None) -> dict:
         "--iterations": {"type": int, "default": 5},
         "--methods": {"default": ",".join(DEFAULT_METHODS),
                       "help": "comma-separated: our modes and " + ", ".join(BASELINES)},
-        "--default-mode": {"default": "exploit", "help": "the mode the targets are checked for"},
+        "--default-mode": {"default": "top", "help": "the mode the targets are checked for "
+                                                    "(the CLI's default)"},
         "--name": {"default": None, "help": "results file stem (default campaign_<family>)"},
     })
     methods = [m for m in args.methods.split(",") if m]

@@ -9,13 +9,18 @@ lengthscales on each side and cut to the search box. Near those episodes the GPL
 trajectories like theirs (the decoder reverts to the mean trajectory far from its data), so the
 batch stays on the demonstrations' manifold.
 
-The batch: picks are made one after another from a scrambled Sobol set of the trust region, each
-the most probable top-tier candidate at least ``separation`` lengthscales (scaled Euclidean
-distance) from the earlier picks. No label is believed: the kriging believer conditioned every
-later pick on a guessed tier (a middle-tier guess pulls the mean down around the pick and pushes
-the next picks away from where the model expects the top tier); the separation alone spreads
-the batch along the region the model thinks best. The stateless trust region is recomputed from
-the campaign's labels at every iteration: it follows the best tier as it improves.
+The candidates are convex mixtures of the best episodes' weights (``mixtures.py``), and, when
+``n_candidates`` asks for them, scrambled Sobol points of the trust region, decoded. ``propose``
+scores each where its execution lands: its trajectory clipped to the limits, fitted again and
+projected into the latent space (where its label will be given). The batch: picks are made one
+after another, each the most probable top-tier candidate at least ``separation`` lengthscales
+(scaled Euclidean distance) from the earlier picks and, in mode ``top``, from the episodes
+already executed (a deterministic teacher would only repeat their labels); when none is that far
+the separation halves, so the batch holds five different motions. No label is believed: the
+kriging believer conditioned every later pick on a guessed tier (a middle-tier guess pulls the
+mean down around the pick and pushes the next picks away from where the model expects the top
+tier). The stateless trust region is recomputed from the campaign's labels at every iteration:
+it follows the best tier as it improves.
 """
 
 from __future__ import annotations
@@ -39,6 +44,22 @@ DEFAULT_RADIUS = 0.25  # trust region margin around the best episodes, in reward
 DEFAULT_SEPARATION = 0.2  # smallest distance between two picks, in reward lengthscales
 DEFAULT_MIXTURES = 256  # candidates from mixtures of the elites' weights (mixtures.py)
 MAX_HALVINGS = 10  # of the separation, when the region is full (pick_batch)
+# Session 2, with the reward model of #11 (learnt sigma), tuning seeds only (via and fold 100-101,
+# projectile 100-103; reported seeds 0-9 never used): mean batch reward over 4 batches of 5, per
+# seed. Candidates = elite mixtures only (no trust-region Sobol points) and no re-proposal of an
+# executed episode (``novel``): via 1.99 / 1.99, fold 2.38 / 2.28, projectile 0.57 / 1.72 / 1.60 /
+# 0.15 (family means 1.99, 2.33, 1.01); elite mixing 1.81 / 1.99, 2.32 / 2.32, 0.56 / 1.47 /
+# 1.48 / 0.21 (1.90, 2.32, 0.93). Mixtures only, replays allowed: 1.97 / 1.95, 2.38 / 2.20,
+# 0.79 / 1.64 / 1.54 / 0.62 (1.96, 2.29, 1.15: below elite mixing on the fold). Mixtures and
+# 4096 trust-region points scored where they land: 1.90 / 2.03, 2.32 / 2.08, 0.99 / 1.06 / 1.14
+# / 0.48 (1.97, 2.20, 0.92); with ``novel`` 1.88 / 1.89, 2.26 / 2.10, 0.76 / 1.02 / 1.28 / 0.51.
+# Saturation 0.9 (ranking by the mean once p_top >= 0.9), with the trust region: via 1.83 /
+# 2.02, fold 2.34 / 2.17 (0.5: via 1.80 / 1.90); mixtures only: via 1.94 / 1.98, fold 2.38 /
+# 2.19, projectile unchanged: not adopted. Separation 0.05 (trust region): via 1.78 / 2.06,
+# fold 2.26 / 2.09, projectile 0.55 / 1.23 / 1.41 / 1.06 (0.02: projectile 0.54 / 0.90 / 1.64 /
+# 1.19): 0.2 kept.
+DEFAULT_REGION_CANDIDATES = 0  # trust-region Sobol points scored beside the mixtures
+DEFAULT_NOVEL = True  # the executed episodes count as earlier picks (mode top)
 DEFAULT_SATURATION: float | None = None  # p_top above which candidates are ranked by the mean
 
 
@@ -47,18 +68,22 @@ CRITERIA = ("p_top", "mean")
 
 @dataclass(frozen=True)
 class TopTierOptions:
-    """``n_candidates`` Sobol points scored; ``radius`` and ``separation`` in lengthscales;
+    """``n_candidates`` trust-region Sobol points scored beside the elite mixtures (none by
+    default); ``radius`` and ``separation`` in lengthscales;
     ``criterion``: ``p_top`` (the probability of the top tier) or ``mean`` (the latent reward's
     posterior mean, kappa = 0); ``saturation``: see :func:`pick_batch`; ``landing``: score each
-    candidate where its execution lands (``propose._select_top``), not where it is."""
+    candidate where its execution lands (``propose._select_top``), not where it is; ``novel``:
+    keep the batch apart from the episodes already executed too (mode ``top``; ``best`` may
+    name an executed one)."""
 
-    n_candidates: int = 4096
+    n_candidates: int = DEFAULT_REGION_CANDIDATES
     radius: float = DEFAULT_RADIUS
     separation: float = DEFAULT_SEPARATION
     criterion: str = "p_top"
     n_mixtures: int = DEFAULT_MIXTURES
     saturation: float | None = DEFAULT_SATURATION
     landing: bool = True
+    novel: bool = DEFAULT_NOVEL
 
     def __post_init__(self) -> None:
         if self.criterion not in CRITERIA:
@@ -114,7 +139,8 @@ def region_candidates(model, box: SearchBox, Z: np.ndarray, y: np.ndarray, *, se
 
 
 def pick_batch(model, C: np.ndarray, n: int, ls: np.ndarray,
-               options: TopTierOptions | None = None) -> tuple[BatchResult, np.ndarray]:
+               options: TopTierOptions | None = None,
+               avoid: np.ndarray | None = None) -> tuple[BatchResult, np.ndarray]:
     """``n`` picks among the candidate latent points ``C (m, q)``, greedily: each the best
     remaining candidate at least ``separation`` lengthscales from the earlier picks. When no
     candidate is that far from them, the separation halves (up to ``MAX_HALVINGS`` times) rather
@@ -127,6 +153,9 @@ def pick_batch(model, C: np.ndarray, n: int, ls: np.ndarray,
     themselves by the latent mean: once the model is sure of the top tier in many places, the
     tier probability no longer tells them apart, while the mean still says how far inside the
     top tier's region (away from the lower tiers' episodes) a candidate lies.
+
+    ``avoid`` ``(k, q)``: points counted as earlier picks (the episodes already executed, whose
+    labels a deterministic teacher would only repeat).
 
     Returns the batch (``kappa`` 0, ``ucb`` the mean) and each pick's row of ``C`` ``(n,)``.
     """
@@ -147,6 +176,8 @@ def pick_batch(model, C: np.ndarray, n: int, ls: np.ndarray,
         first, second = np.zeros(C.shape[0]), pt
     order = np.lexsort((second, first))[::-1]  # best first
     gap = np.full(C.shape[0], np.inf)  # each candidate's distance to the nearest pick
+    for a in np.atleast_2d(np.asarray(avoid, dtype=np.float64)) if avoid is not None else ():
+        gap = np.minimum(gap, np.linalg.norm((C - a) / ls, axis=1))  # already executed
     picks, index = [], []
     for s in range(n):
         sep = options.separation

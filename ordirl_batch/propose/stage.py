@@ -19,7 +19,7 @@ from ordirl_batch.acquisition.batch import BatchPick, select_batch
 from ordirl_batch.acquisition.box import SearchBox
 from ordirl_batch.acquisition.kappa import FixedKappa, KappaRule, VariableKappa
 from ordirl_batch.acquisition.mixtures import elite_mixtures
-from ordirl_batch.acquisition.top_tier import p_top, select_top_batch
+from ordirl_batch.acquisition.top_tier import p_top
 from ordirl_batch.campaign import Campaign, tier_index, writes_campaign
 from ordirl_batch.errors import CampaignError
 from ordirl_batch.propose import limits as joint_limits
@@ -180,8 +180,10 @@ def _select_top(fitted: Any, df: Any, box: SearchBox, config: ProposeConfig, tim
     else:  # session 1's rule (kept for the benchmark): mixtures projected, region points as is
         Z_mix = fitted.gplvm.project(W_mix) if fitted.gplvm is not None else W_mix
         Z_land = np.vstack([Z_mix, Z_region])
+    novel = config.top.novel and config.mode == "top"
     batch, index = pick_batch(fitted.reward, Z_land, config.n,
-                              lengthscales(fitted.reward, box.dim, box), config.top)
+                              lengthscales(fitted.reward, box.dim, box), config.top,
+                              avoid=Z[lab] if novel else None)
     return batch, region, W_plan[index]
 
 
