@@ -41,7 +41,13 @@ import numpy as np
 if __package__ in (None, ""):
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from benchmarks.fit_families import FAMILIES, Instance, make_instance  # noqa: E402
+from benchmarks.fit_families import (  # noqa: E402
+    FAMILIES,
+    Instance,
+    make_instance,
+    oracle_proba,
+    rater_bounds,
+)
 
 GPFLOW_PY = Path("/work/.venv-gpflow/bin/python")
 REPORTING_BASE = 1000
@@ -238,11 +244,27 @@ def targets(rows: list[dict], summary: dict) -> dict[str, Any]:
                        "offset_within_0.2": float(np.mean(np.array(off_err) <= 0.2)),
                        "sigma_rel_err_mean": float(np.mean(sig_rel)),
                        "sigma_within_30pct": float(np.mean(np.array(sig_rel) <= 0.3))}
-    # calibration with >= 100 labels
-    big = [r["methods"]["ordirl"]["ece"] for r in rows if r["n"] >= 100]
+        # What the labels allow: an unbiased estimate with the true reward known, at its
+        # Cramer-Rao sd (normal approximation), lands within the tolerance this often.
+        from scipy.stats import norm
+
+        bounds = [b for r in rat for b in r.get("rater_bounds", {}).values()]
+        if bounds:
+            t["raters"]["oracle_offset_within_0.2"] = float(np.mean(
+                [2 * norm.cdf(0.2 / b["offset_sd"]) - 1 for b in bounds]))
+            t["raters"]["oracle_sigma_within_30pct"] = float(np.mean(
+                [2 * norm.cdf(0.3 / b["sigma_rel_sd"]) - 1 for b in bounds]))
+            t["raters"]["oracle_sigma_rel_sd_median"] = float(np.median(
+                [b["sigma_rel_sd"] for b in bounds]))
+    # calibration with >= 100 labels (beside the labelling process's own ECE on the same labels:
+    # the floor of the estimate from 400 test labels)
+    big = [r for r in rows if r["n"] >= 100]
     if big:
-        t["ece_100plus"] = {"mean": float(np.mean(big)), "max": float(np.max(big)),
-                            "n_instances": len(big)}
+        e = [r["methods"]["ordirl"]["ece"] for r in big]
+        t["ece_100plus"] = {"mean": float(np.mean(e)), "max": float(np.max(e)),
+                            "n_instances": len(e)}
+        if all("ece_oracle" in r for r in big):
+            t["ece_100plus"]["oracle_mean"] = float(np.mean([r["ece_oracle"] for r in big]))
     # 20-label fit time vs gpflow
     small = [r for r in rows if r["n"] == 20 and "gpflow" in r["methods"]]
     if small:
@@ -269,8 +291,10 @@ print(json.dumps(out))
 """
 
 
-def part_speed(sizes: list[int], baseline_src: str | None, repeats: int) -> dict[str, Any]:
-    """Fit seconds of ours and of the baseline checkout on the same data, alternating."""
+def part_speed(sizes: list[int], baseline_src: str | None, repeats: int,
+               baseline_sizes: list[int] | None = None) -> dict[str, Any]:
+    """Fit seconds of ours and of the baseline checkout on the same data, alternating (the
+    baseline on ``baseline_sizes`` only, default all)."""
     import os
 
     rng = np.random.default_rng(7)
@@ -285,21 +309,23 @@ def part_speed(sizes: list[int], baseline_src: str | None, repeats: int) -> dict
             p = Path(tmp) / f"n{n}.npz"
             np.savez(p, X=X[:n], y=y[:n])
             paths.append(str(p))
+        by_size = dict(zip(sizes, paths, strict=True))
         for _ in range(repeats):
             for who, src in (("ours", here), ("baseline", baseline_src)):
                 if src is None:
                     continue
+                mine = sizes if who == "ours" or not baseline_sizes else baseline_sizes
                 env = dict(os.environ, PYTHONPATH=src)
-                proc = subprocess.run([sys.executable, "-c", _TIME_SCRIPT, *paths],
+                proc = subprocess.run([sys.executable, "-c", _TIME_SCRIPT,
+                                       *(by_size[n] for n in mine)],
                                       capture_output=True, text=True, env=env, cwd=src)
                 if proc.returncode != 0:
                     print(f"{who} timing failed: {proc.stderr[-1500:]}", flush=True)
                     continue
                 times = json.loads(proc.stdout.strip().splitlines()[-1])
-                for n, p in zip(sizes, paths, strict=True):
-                    out[who].setdefault(str(n), []).append(times[p])
-                print(who, {n: round(times[p], 2) for n, p in zip(sizes, paths, strict=True)},
-                      flush=True)
+                for n in mine:
+                    out[who].setdefault(str(n), []).append(times[by_size[n]])
+                print(who, {n: round(times[by_size[n]], 2) for n in mine}, flush=True)
     return out
 
 
@@ -320,7 +346,9 @@ def run_set(seeds: list[int], families: list[str], methods: list[str],
             fam_rows.append({"family": inst.family, "seed": inst.seed, "n": len(inst.y),
                              "d": inst.X.shape[1], "C": inst.n_classes,
                              "noise_var": inst.noise_var, "true_raters": inst.true_raters,
-                             "info": inst.info, "methods": res})
+                             "info": inst.info, "methods": res,
+                             "ece_oracle": ece(oracle_proba(inst), inst.yt),
+                             "rater_bounds": rater_bounds(inst)})
             print(f"{inst.family:10s} seed {inst.seed:5d} n={len(inst.y):4d} d={inst.X.shape[1]} "
                   + " ".join(f"{m}:{r['rmse']:.3f}" for m, r in res.items())
                   + f" ({time.perf_counter() - t0:.1f} s)", flush=True)
@@ -346,6 +374,8 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("--speed-repeats", type=int, default=1)
     p.add_argument("--baseline-src", default=None,
                    help="checkout of the code before the change, timed in part 2")
+    p.add_argument("--baseline-sizes", default="",
+                   help="label counts the baseline is timed at ('' = all of --speed)")
     p.add_argument("--out", type=Path, default=Path(__file__).resolve().parent / "results"
                    / "fit_suite.json")
     p.add_argument("--tables-from", type=Path, default=None,
@@ -385,13 +415,14 @@ def main(argv: list[str] | None = None) -> dict:
         result[name] = {"rows": rows, "summary": summary, "targets": tg}
     if args.speed:
         sizes = [int(v) for v in args.speed.split(",")]
-        sp = part_speed(sizes, args.baseline_src, args.speed_repeats)
+        base_sizes = [int(v) for v in args.baseline_sizes.split(",") if v]
+        sp = part_speed(sizes, args.baseline_src, args.speed_repeats, base_sizes or None)
         med = {who: {n: float(np.median(v)) for n, v in d.items()}
                for who, d in sp.items() if who != "sizes"}
         if len(sizes) == 2 and med["ours"]:
             a, b = (str(n) for n in sizes)
             sp["ratio_ours"] = med["ours"][b] / med["ours"][a]
-            if med["baseline"]:
+            if b in med["baseline"]:
                 sp["ours_over_baseline"] = med["ours"][b] / med["baseline"][b]
         print("speed:", json.dumps({k: v for k, v in sp.items()}, indent=1), flush=True)
         result["speed"] = sp

@@ -43,6 +43,7 @@ class Instance:
     noise_var: float
     true_raters: dict[str, dict[str, float]] = field(default_factory=dict)
     info: dict[str, float] = field(default_factory=dict)
+    truth_train: np.ndarray | None = None  # (n,) true reward on the tier scale at X
 
 
 def label(t: np.ndarray, edges: np.ndarray, sigma: float, offset: float,
@@ -111,11 +112,65 @@ def _instance(family: str, seed: int, rng: np.random.Generator, C: int, d: int, 
         true_raters = {nm: {"offset": float(offsets[i]), "sigma": float(sigmas[i])}
                        for i, nm in enumerate(names)}
         return Instance(family, seed, C, X, y, [names[i] for i in who], Xt, truth, yt,
-                        [names[i] for i in who_t], float(np.mean(sigmas**2)), true_raters, info)
+                        [names[i] for i in who_t], float(np.mean(sigmas**2)), true_raters, info,
+                        t_train)
     s = float(np.sqrt(noise_var))
     y = label(t_train, edges, s, 0.0, rng)
     yt = label(truth, edges, s, 0.0, rng)
-    return Instance(family, seed, C, X, y, None, Xt, truth, yt, None, noise_var, {}, info)
+    return Instance(family, seed, C, X, y, None, Xt, truth, yt, None, noise_var, {}, info,
+                    t_train)
+
+
+def oracle_proba(inst: Instance) -> np.ndarray:
+    """The labelling process's own tier probabilities at the test points, ``(N_TEST, C)``: the
+    true reward, each test label's rater noise and edge offset (a point mass without noise).
+    Its ECE on the held-out tiers is the floor of the ECE estimate from ``N_TEST`` labels."""
+    from scipy.special import ndtr
+
+    C = inst.n_classes
+    edges = np.asarray(inst.info.get("edges", np.arange(C - 1) + 0.5), dtype=np.float64)
+    if inst.rt is None:
+        sig = np.full(len(inst.truth), np.sqrt(inst.noise_var))
+        off = np.zeros(len(inst.truth))
+    else:
+        sig = np.array([inst.true_raters[r]["sigma"] for r in inst.rt])
+        off = np.array([inst.true_raters[r]["offset"] for r in inst.rt])
+    z = edges[None, :] + off[:, None] - inst.truth[:, None]  # (N, C - 1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cdf = np.where(sig[:, None] > 0, ndtr(z / sig[:, None]), (z >= 0).astype(float))
+    cdf = np.concatenate([np.zeros((len(z), 1)), cdf, np.ones((len(z), 1))], 1)
+    return np.diff(cdf, axis=1)
+
+
+def rater_bounds(inst: Instance) -> dict[str, dict[str, float]]:
+    """Per rater, the Cramer-Rao bound of its noise and edge offset from its own training
+    labels *with the true reward known*: ``{name: {"sigma_rel_sd", "offset_sd"}}`` (the sd of an
+    unbiased estimate of sigma_r relative to sigma_r, and of offset_r, both unknown). No model
+    that also has to learn the reward can do better without prior information."""
+    from scipy.stats import norm
+
+    if inst.raters is None or inst.truth_train is None:
+        return {}
+    C = inst.n_classes
+    edges = np.asarray(inst.info.get("edges", np.arange(C - 1) + 0.5), dtype=np.float64)
+    names = np.asarray(inst.raters)
+    out = {}
+    for r, tr in inst.true_raters.items():
+        t = inst.truth_train[names == r]
+        s, a = tr["sigma"], edges + tr["offset"]
+        z = (a[None, :] - t[:, None]) / s  # (n_r, C - 1)
+        pad = lambda v: np.pad(v, ((0, 0), (1, 1)))  # noqa: E731  the end edges contribute 0
+        cdf = np.pad(norm.cdf(z), ((0, 0), (1, 0)))
+        cdf = np.concatenate([cdf, np.ones((len(t), 1))], 1)
+        p = np.clip(np.diff(cdf, axis=1), 1e-300, None)  # (n_r, C)
+        d_sigma = np.diff(pad(-norm.pdf(z) * z / s), axis=1)
+        d_off = np.diff(pad(norm.pdf(z) / s), axis=1)
+        g = np.stack([d_sigma, d_off])  # (2, n_r, C)
+        info = np.einsum("aik,bik->ab", g / p, g)
+        cov = np.linalg.inv(info)
+        out[r] = {"sigma_rel_sd": float(np.sqrt(cov[0, 0]) / s),
+                  "offset_sd": float(np.sqrt(cov[1, 1]))}
+    return out
 
 
 def make_instance(family: str, seed: int) -> Instance:

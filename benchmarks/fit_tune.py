@@ -5,13 +5,14 @@ Each configuration overrides constants of ``ordirl_batch/model/params.py`` and f
 the mean raw RMSE, held-out log-likelihood and ECE per configuration. The reporting seeds
 (1000 and up) are never touched here.
 
-    nice .venv/bin/python benchmarks/fit_tune.py [--seeds 6] [--families a,b]
+    nice .venv/bin/python benchmarks/fit_tune.py [--seeds 6] [--families a,b] [--configs a,b]
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import time
 from pathlib import Path
@@ -37,6 +38,25 @@ CONFIGS = {
     "sigma0.5+no_ls+os_sd2": {**FIRST, "SIGMA_PRIOR": (0.5, 1.0), "LS_PRIOR": None,
                               "OS_PRIOR_SD": 2.0},
 }
+# third round (session 2), on top of the second round's default, all 8 families: the lengthscale
+# floor IG(a, b), b = mult * span n^(-1/d); "floor_a0" became the default
+ROUND3 = {
+    "no_floor": {"LS_FLOOR": None},
+    "floor_a1": {"LS_FLOOR": (1.0, math.log(100.0))},  # 1% prior mass below the spacing
+    "floor_a0.5": {"LS_FLOOR": (0.5, 3.3)},  # 1% prior mass below the spacing
+    "floor_a0": {"LS_FLOOR": (0.0, math.log(100.0))},  # density 1% of its plateau there
+    # the same with l0 = span / n, the spacing along one input (ARD: one input can vary alone)
+    "floor_a0_axis": {"LS_FLOOR": (0.0, math.log(100.0)), "LS_FLOOR_SPACING": "axis"},
+    "floor_a1_axis": {"LS_FLOOR": (1.0, math.log(100.0)), "LS_FLOOR_SPACING": "axis"},
+}
+RATERS = {  # hierarchical prior widths, raters family
+    "rater_default": {},
+    "rater_offset_sd0.25": {"RATER_OFFSET_SD": 0.25},
+    "rater_offset_sd1": {"RATER_OFFSET_SD": 1.0},
+    "rater_log_sigma_sd0.25": {"RATER_LOG_SIGMA_SD": 0.25},
+    "rater_log_sigma_sd1": {"RATER_LOG_SIGMA_SD": 1.0},
+}
+CONFIGS |= ROUND3 | RATERS
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -61,16 +81,41 @@ def main(argv: list[str] | None = None) -> dict:
         for k, v in {**defaults, **CONFIGS[name]}.items():
             setattr(params, k, v)
         t0 = time.perf_counter()
-        rows = [run_ours(i, ["ordirl"], None)["ordirl"] | {"family": i.family} for i in insts]
+        rows = []
+        for i in insts:
+            methods = ["ordirl", "sigma_fixed"] if i.family == "noisy" else ["ordirl"]
+            res_i = run_ours(i, methods, None)
+            rows.append(res_i["ordirl"] | {"family": i.family, "n": len(i.y),
+                                           "true_raters": i.true_raters,
+                                           "fixed_rmse": res_i.get("sigma_fixed", {}).get("rmse")})
         res = {}
         for fam in out["families"] + ["all"]:
             sel = [r for r in rows if fam in ("all", r["family"])]
             res[fam] = {k: float(np.mean([r[k] for r in sel]))
                         for k in ("rmse", "heldout_loglik", "ece")}
+            if fam == "noisy":
+                res[fam]["sigma_fixed_rmse"] = float(np.mean([r["fixed_rmse"] for r in sel]))
+                res[fam]["sigma_learnt"] = [r["hyper"]["sigma"] for r in sel]
+            if fam == "raters":
+                off = [abs(r["rater_effects"][k]["offset"] - v["offset"])
+                       for r in sel for k, v in r["true_raters"].items()]
+                sig = [abs(r["rater_effects"][k]["sigma"] / v["sigma"] - 1)
+                       for r in sel for k, v in r["true_raters"].items()]
+                res[fam] |= {"offsets_within_0.2": int(np.sum(np.array(off) <= 0.2)),
+                             "sigmas_within_30pct": int(np.sum(np.array(sig) <= 0.3)),
+                             "n_raters": len(off)}
+        big = [r["ece"] for r in rows if r["n"] >= 100]
+        res["ece_100plus"] = float(np.mean(big)) if big else None
         out["configs"][name] = res
         print(f"{name:20s} ({time.perf_counter() - t0:.0f} s) " + "  ".join(
             f"{fam}: {v['rmse']:.3f}/{v['heldout_loglik']:.3f}/{v['ece']:.3f}"
-            for fam, v in res.items()), flush=True)
+            for fam, v in res.items() if isinstance(v, dict))
+            + f"  ece100: {res['ece_100plus']}", flush=True)
+        if "noisy" in res:
+            print("   noisy sigma fixed rmse", round(res["noisy"]["sigma_fixed_rmse"], 4))
+        if "raters" in res:
+            print("   raters", {k: res["raters"][k] for k in ("offsets_within_0.2",
+                                                            "sigmas_within_30pct")})
     for k, v in defaults.items():
         setattr(params, k, v)
     a.out.parent.mkdir(parents=True, exist_ok=True)

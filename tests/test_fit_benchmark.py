@@ -43,3 +43,30 @@ def test_ece_is_zero_for_calibrated_and_large_for_overconfident_predictions():
     y = rng.choice(3, size=20000, p=[0.7, 0.2, 0.1])
     assert suite.ece(p, y) < 0.01
     assert suite.ece(np.tile([0.99, 0.005, 0.005], (20000, 1)), y) > 0.25
+
+
+def test_the_labelling_oracle_and_the_rater_bounds():
+    """The labelling process's own tier probabilities (the ECE floor of the suite) and the
+    Cramer-Rao bounds of each rater's noise and offset (what 20 labels allow)."""
+    from dataclasses import replace
+
+    from benchmarks.fit_families import label, oracle_proba, rater_bounds
+
+    inst = make_instance("raters", 0)
+    p = oracle_proba(inst)
+    np.testing.assert_allclose(p.sum(1), 1.0, atol=1e-12)
+    # without noise the oracle is the labelling rule itself: one-hot on the label
+    clean = replace(inst, rt=None, raters=None, noise_var=0.0, true_raters={})
+    q = oracle_proba(clean)
+    rule = label(inst.truth, np.array([0.5, 1.5]), 0.0, 0.0, np.random.default_rng(0))
+    np.testing.assert_array_equal(q.argmax(1), rule)
+    assert suite.ece(q, rule) == 0.0
+    # Fisher information adds over labels: each rater's labels twice, each sd / sqrt(2)
+    b1 = rater_bounds(inst)
+    assert set(b1) == set(inst.true_raters)
+    twice = replace(inst, truth_train=np.concatenate([inst.truth_train] * 2),
+                    raters=list(inst.raters) * 2)
+    b2 = rater_bounds(twice)
+    for r in b1:
+        for k in ("sigma_rel_sd", "offset_sd"):
+            assert b2[r][k] == pytest.approx(b1[r][k] / np.sqrt(2), rel=1e-9)

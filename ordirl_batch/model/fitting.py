@@ -220,7 +220,7 @@ class Profiled:
             else:
                 _, _, _, m, S = cvi.sparse_site_posterior(*parts, self.g, self.Lam)
         value = elbo_full(pb, h, alpha, lam) if Zu is None else elbo_sparse(pb, Zu, h, m, S)
-        return -(value + spec.log_prior(theta, pb.span))
+        return -(value + spec.log_prior(theta, pb.span, pb.X.shape[0]))
 
 
 def fit_hyper(pb: Problem, starts: list[tuple[np.ndarray, float]], max_iter: int,

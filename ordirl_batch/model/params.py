@@ -9,7 +9,11 @@ tier one unit wide) or from the input span, never from a task:
   ``((C - 1) / 2)^2`` (one prior sd reaches the end tiers), log-sd 1; its runaway is bounded by
   construction: ``sqrt(s) <= C - 1``, a prior sd of the whole tier range (what lets ``f`` grow
   past the end tiers without limit, DESIGN.md, is capped there);
-- lengthscales: no prior, bounded to ``[0.01, 10]`` spans of each input;
+- lengthscales: bounded to ``[0.01, 10]`` spans of each input, flat in ``log l`` above a
+  floor: ``log p = -b / l`` with ``b = ln(100) l0``, ``l0 = span / n`` the spacing of the ``n``
+  training inputs along that input (an inverse gamma ``IG(0, b)``; Betancourt's rule that a GP
+  lengthscale below what the inputs can resolve gets little prior mass): at ``l0`` the density is
+  1% of its plateau, and inputs that do not matter are not pulled towards any length;
 - inner bin edges (``C >= 4``): the outer two are pinned at ``0.5`` and ``C - 1.5`` (they fix the
   scale, Chu and Ghahramani 2005); the ``C - 2`` inner gaps are ``(C - 2) softmax([0, eta])``,
   ordered by construction, ``eta ~ N(0, 0.5^2)`` (gaps within a factor 1.6 of equal at one sd);
@@ -23,7 +27,12 @@ Chosen on the TUNING seeds of ``benchmarks/fit.py`` only (``benchmarks/fit_tune.
 ``benchmarks/RESULTS.md``): a sigma median of 0.5 instead of 0.25 gave a better held-out tier
 log-likelihood and calibration at the same RMSE; the lengthscale prior of the earlier model (median
 a quarter of the span, log-sd 1.5) changed nothing there and was removed; a wider output-scale
-prior (log-sd 2) was worse.
+prior (log-sd 2) was worse; the lengthscale floor (a = 0, spacing along each input) lowered
+the mean RMSE from 0.389 to 0.381 (projectile 0.655 -> 0.608) at equal log-likelihood and ECE;
+a = 1 (which also pulls every lengthscale towards a few spacings) did not; the floor at the
+d-dimensional spacing ``span n^(-1/d)`` did better on the tuning seeds but flattened the reward
+of the 20 sample demos in a 3-D latent space (5-fold accuracy 0.2 against 0.5), so it was not
+taken.
 """
 
 from __future__ import annotations
@@ -39,6 +48,12 @@ F64 = torch.float64
 
 LS_BOUNDS = (1e-2, 10.0)  # times the span
 LS_PRIOR: tuple[float, float] | None = None  # (median times the span, log-sd); None: no prior
+# Lengthscale floor, an inverse-gamma IG(a, b) on each l: (a, b / l0), l0 the spacing of the n
+# training inputs along that input (LS_FLOOR_SPACING "axis": span / n; "volume": span n^(-1/d),
+# rejected: too strong with few labels in 3-D); None: no floor. (0, ln 100): the prior density
+# (flat in log l above) falls to 1% of its plateau at l0. Chosen on the tuning seeds.
+LS_FLOOR: tuple[float, float] | None = (0.0, math.log(100.0))
+LS_FLOOR_SPACING = "axis"
 SIGMA_BOUNDS = (0.02, 3.0)  # tiers
 SIGMA_PRIOR = (0.5, 1.0)  # median (tiers), log-sd
 OS_PRIOR_SD = 1.0  # log-sd of s around ((C - 1) / 2)^2
@@ -174,8 +189,9 @@ class HyperSpec:
         b += [(-2.0, 2.0)] * (self.n_raters * self.rater_sigmas)
         return b
 
-    def log_prior(self, theta: Tensor, span: np.ndarray) -> Tensor:
-        """Sum of the log priors (up to constants); zero for the paper-faithful fit."""
+    def log_prior(self, theta: Tensor, span: np.ndarray, n: int = 1) -> Tensor:
+        """Sum of the log priors (up to constants) for ``n`` training inputs; zero for the
+        paper-faithful fit."""
         if not self.priors:
             return theta.sum() * 0.0
         d, i = self.d, self.d + 1
@@ -183,6 +199,11 @@ class HyperSpec:
         if LS_PRIOR is not None:
             centre = torch.as_tensor(np.log(LS_PRIOR[0] * span), dtype=F64)
             lp = lp - 0.5 * ((theta[:d] - centre) / LS_PRIOR[1]).pow(2).sum()
+        if LS_FLOOR is not None:  # IG(a, b) on l, as a density over log l
+            a, mult = LS_FLOOR
+            per = float(n) ** (-1.0 / d) if LS_FLOOR_SPACING == "volume" else 1.0 / n
+            b = torch.as_tensor(mult * span * per, dtype=F64)
+            lp = lp - (a * theta[:d] + b * torch.exp(-theta[:d])).sum()
         lp = lp - 0.5 * ((theta[d] - math.log(os_median(self.n_classes))) / OS_PRIOR_SD) ** 2
         if self.sigma is None:
             lp = lp - 0.5 * ((theta[i] - math.log(SIGMA_PRIOR[0])) / SIGMA_PRIOR[1]) ** 2
