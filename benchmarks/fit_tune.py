@@ -40,11 +40,13 @@ CONFIGS = {
 }
 # third round (session 2), on top of the second round's default, all 8 families: the lengthscale
 # floor IG(a, b), b = mult * span n^(-1/d); "floor_a0" became the default
+# (results/fit_tune_round3.json: the first four; fit_tune_round3_axis.json: the last two)
+VOL = {"LS_FLOOR_SPACING": "volume"}  # l0 = span n^(-1/d)
 ROUND3 = {
     "no_floor": {"LS_FLOOR": None},
-    "floor_a1": {"LS_FLOOR": (1.0, math.log(100.0))},  # 1% prior mass below the spacing
-    "floor_a0.5": {"LS_FLOOR": (0.5, 3.3)},  # 1% prior mass below the spacing
-    "floor_a0": {"LS_FLOOR": (0.0, math.log(100.0))},  # density 1% of its plateau there
+    "floor_a1": {"LS_FLOOR": (1.0, math.log(100.0)), **VOL},  # 1% prior mass below l0
+    "floor_a0.5": {"LS_FLOOR": (0.5, 3.3), **VOL},  # 1% prior mass below l0
+    "floor_a0": {"LS_FLOOR": (0.0, math.log(100.0)), **VOL},  # density 1% of its plateau there
     # the same with l0 = span / n, the spacing along one input (ARD: one input can vary alone)
     "floor_a0_axis": {"LS_FLOOR": (0.0, math.log(100.0)), "LS_FLOOR_SPACING": "axis"},
     "floor_a1_axis": {"LS_FLOOR": (1.0, math.log(100.0)), "LS_FLOOR_SPACING": "axis"},
