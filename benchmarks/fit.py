@@ -8,6 +8,7 @@ tables are on the reporting set only. Methods, on the same data in the same run:
 
   ordirl      OrdinalGP defaults (sigma, inner edges and raters learnt; tier-scale priors)
   sigma_fixed the same with sigma held at 0.25
+  sigma_oracle the same with sigma held at the labels' true noise (a reference, not a method)
   paper       OrdinalGP.paper_faithful (sigma 0.25, fixed edges, no priors)
   gpflow      GPflow VGP + Ordinal (the paper's stack), in /work/.venv-gpflow, one subprocess
   trex        T-REX on a GP (Eq. 11)           -- no tier probabilities
@@ -109,9 +110,13 @@ def run_ours(inst: Instance, methods: list[str], max_iter: int | None) -> dict[s
     C, res = inst.n_classes, {}
     for m in methods:
         t0 = time.perf_counter()
-        if m in ("ordirl", "sigma_fixed", "paper"):
+        if m in ("ordirl", "sigma_fixed", "sigma_oracle", "paper"):
+            if m == "sigma_oracle" and not inst.noise_var > 0:
+                continue  # the labels' true noise, held fixed: defined where there is noise
             gp = (OrdinalGP(C, seed=inst.seed, **kw) if m == "ordirl" else
                   OrdinalGP(C, sigma=0.25, seed=inst.seed, **kw) if m == "sigma_fixed" else
+                  OrdinalGP(C, sigma=float(np.sqrt(inst.noise_var)), seed=inst.seed, **kw)
+                  if m == "sigma_oracle" else
                   OrdinalGP.paper_faithful(C, seed=inst.seed, **kw))
             gp.fit(inst.X, inst.y, raters=inst.raters if m == "ordirl" else None)
             dt = time.perf_counter() - t0
@@ -231,6 +236,10 @@ def targets(rows: list[dict], summary: dict) -> dict[str, Any]:
         b = np.mean([r["methods"]["sigma_fixed"]["rmse"] for r in noisy])
         t["noise05_learnt_vs_fixed_rmse"] = {"learnt": float(a), "fixed": float(b),
                                              "reduction": float(1 - a / b)}
+        if "sigma_oracle" in noisy[0]["methods"]:  # sigma held at the labels' true noise
+            o = np.mean([r["methods"]["sigma_oracle"]["rmse"] for r in noisy])
+            t["noise05_learnt_vs_fixed_rmse"] |= {"true_sigma": float(o),
+                                                  "true_sigma_reduction": float(1 - o / b)}
     # three raters, 60 labels
     rat = [r for r in rows if r["family"] == "raters"]
     if rat:
