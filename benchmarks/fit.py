@@ -341,11 +341,23 @@ def part_speed(sizes: list[int], baseline_src: str | None, repeats: int,
 # --- main ------------------------------------------------------------------------------------
 
 
+def _warm_up(methods: list[str]) -> None:
+    """One untimed fit of our model first (torch's first calls, lazy imports), as
+    ``gpflow_batch.py`` makes one untimed fit before its timed ones (TF's graph building)."""
+    if not {"ordirl", "sigma_fixed", "sigma_oracle", "paper"} & set(methods):
+        return
+    from ordirl_batch import OrdinalGP
+
+    inst = make_instance("projectile", REPORTING_BASE - 1)  # neither set's instance
+    OrdinalGP(inst.n_classes).fit(inst.X, inst.y)
+
+
 def run_set(seeds: list[int], families: list[str], methods: list[str],
             max_iter: int | None) -> list[dict]:
     """Every family's instances: our methods, then GPflow on the same instances in one
     subprocess per family (one TF start-up each; close in time to our fits of that family)."""
     rows = []
+    _warm_up(methods)
     for fam in families:
         insts = [make_instance(fam, s) for s in seeds]
         fam_rows = []
