@@ -20,7 +20,7 @@ under /tmp (``--cache``) and reused. In ONE run, on the same files (page cache w
                       ``--ray-address`` of a Ray started beforehand (in another process,
                       stopped afterwards);
   peak memory       - ``ordirl ingest`` in a subprocess per engine, its whole process tree
-                      sampled (the command's own RSS; the sums of RSS and of USS over the
+                      sampled (the command's own RSS; the sums of RSS, PSS and USS over the
                       command and all its descendants: pool workers, or Ray's gcs, raylet,
                       agents and workers);
   ProMP fit         - 1,000 aligned demos (target < 1 s).
@@ -193,15 +193,18 @@ def ray_costs(output: str) -> tuple[float, float] | None:
 class TreeRss:
     """Samples the memory of a process and all its descendants (psutil): peak of the command's
     RSS and of the sum of RSS over the tree (shared pages counted once per process: an upper
-    bound), every ``dt`` s; and, in a second thread as often as it can (reading smaps is slow),
-    peak of the sum of USS (pages private to each process: a lower bound; shared libraries and
-    forked pages not counted)."""
+    bound), every ``dt`` s; and, in a second thread as often as it can (reading smaps is slow,
+    and this thread's CPU slows the command: its wall time here is not a throughput figure),
+    peaks of the sums of USS (pages private to each process: a lower bound; shared libraries and
+    forked pages not counted) and of PSS (each shared page divided among the processes sharing
+    it: what the tree occupies, Ray's shared-memory object store and forked pages counted
+    once)."""
 
     def __init__(self, pid: int, dt: float = 0.05) -> None:
         import psutil
 
         self.root = psutil.Process(pid)
-        self.dt, self.peak_tree, self.peak_root, self.peak_uss = dt, 0, 0, 0
+        self.dt, self.peak_tree, self.peak_root, self.peak_uss, self.peak_pss = dt, 0, 0, 0, 0
         self._stop = threading.Event()
         self._threads = [threading.Thread(target=f, daemon=True) for f in (self._rss, self._uss)]
         for t in self._threads:
@@ -215,29 +218,30 @@ class TreeRss:
         except psutil.Error:
             return []
 
-    def _sum(self, procs: list, what: str) -> int:
+    def _sum(self, procs: list, *what: str) -> list[int]:
         import psutil
 
-        total = 0
+        totals = [0] * len(what)
         for p in procs:
             try:
-                value = getattr(p.memory_full_info() if what == "uss" else p.memory_info(),
-                                what)
+                info = p.memory_full_info() if what != ("rss",) else p.memory_info()
             except psutil.Error:
                 continue
-            total += value
-            if what == "rss" and p.pid == self.root.pid:
-                self.peak_root = max(self.peak_root, value)
-        return total
+            for k, name in enumerate(what):
+                totals[k] += getattr(info, name)
+            if what == ("rss",) and p.pid == self.root.pid:
+                self.peak_root = max(self.peak_root, info.rss)
+        return totals
 
     def _rss(self) -> None:
         while not self._stop.is_set() and (procs := self._procs()):
-            self.peak_tree = max(self.peak_tree, self._sum(procs, "rss"))
+            self.peak_tree = max(self.peak_tree, self._sum(procs, "rss")[0])
             time.sleep(self.dt)
 
     def _uss(self) -> None:
         while not self._stop.is_set() and (procs := self._procs()):
-            self.peak_uss = max(self.peak_uss, self._sum(procs, "uss"))
+            uss, pss = self._sum(procs, "uss", "pss")
+            self.peak_uss, self.peak_pss = max(self.peak_uss, uss), max(self.peak_pss, pss)
 
     def stop(self) -> None:
         self._stop.set()
@@ -260,7 +264,7 @@ def ingest_subprocess(logs: Path, labels: Path, campaign: Path, *args: str) -> d
     if proc.returncode != 0:
         sys.exit(f"ordirl ingest {' '.join(args)} failed: {err.strip()}")
     return {"wall": wall, "tree": sampler.peak_tree, "root": sampler.peak_root,
-            "uss": sampler.peak_uss}
+            "uss": sampler.peak_uss, "pss": sampler.peak_pss}
 
 
 def start_ray_cluster(cpus: int) -> tuple[subprocess.Popen, str]:
@@ -428,7 +432,8 @@ def main(argv: list[str] | None = None) -> None:
     for engine, r in rss.items():
         print(f"ordirl ingest --engine {engine} as a process: wall {r['wall']:.2f} s; peak "
               f"memory (target < 1024 MiB): command RSS {r['root'] / 2**20:.0f} MiB, process "
-              f"tree RSS sum {r['tree'] / 2**20:.0f} MiB (upper bound), USS sum "
+              f"tree RSS sum {r['tree'] / 2**20:.0f} MiB (upper bound), PSS sum "
+              f"{r['pss'] / 2**20:.0f} MiB (shared pages split), USS sum "
               f"{r['uss'] / 2**20:.0f} MiB (lower bound)")
 
     print("\nCPU per bag, one process, first 200 bags (each step includes the ones above it):")
