@@ -324,6 +324,37 @@ def cpu_breakdown(files: list[Path]) -> dict[str, float]:
     return out
 
 
+def isolated_costs(files: list[Path]) -> dict[str, float]:
+    """CPU ms per bag of each step of ``process_task`` after the read, each alone on episodes
+    already read (so cache-warm: a lower bound of its cost inside the pass)."""
+    import hashlib
+
+    from ordirl_batch.ingest import episode
+    from ordirl_batch.ingest.align import moving_span, resample_phase
+    from ordirl_batch.ingest.discover import discover_sources
+    from ordirl_batch.io.mcap_reader import read_recording
+
+    raws = [read_recording(s.bag) for s in discover_sources(files)]
+    spans = [moving_span(r.t, r.positions) for r in raws]
+    steps = {
+        "file read + SHA-256 of its bytes": lambda i: hashlib.sha256(files[i].read_bytes()),
+        "min, max, 1st/99th percentiles (quantiles.column_stats)":
+            lambda i: episode._position_stats(raws[i].positions),
+        "still ends (align.moving_span)": lambda i: moving_span(raws[i].t, raws[i].positions),
+        "phase resampling (align.resample_phase)": lambda i: resample_phase(
+            raws[i].t[spans[i][0]:spans[i][1]], raws[i].positions[spans[i][0]:spans[i][1]], 100),
+        "median rate (episode._rate_hz)": lambda i: episode._rate_hz(raws[i].t),
+    }
+    out = {}
+    for name, fn in steps.items():
+        fn(0)
+        t0 = time.process_time()
+        for i in range(len(files)):
+            fn(i)
+        out[name] = (time.process_time() - t0) / len(files) * 1e3
+    return out
+
+
 def same_results(a: Path, b: Path) -> bool:
 
     return (Campaign(a).read_dataset().equals(Campaign(b).read_dataset())
@@ -439,6 +470,10 @@ def main(argv: list[str] | None = None) -> None:
     print("\nCPU per bag, one process, first 200 bags (each step includes the ones above it):")
     for name, ms in cpu_breakdown(files[:200]).items():
         print(f"  {name}: {ms:.3f} ms")
+    print("Steps of process_task after the read, each alone on episodes already read (first 200 "
+          "bags, cache warm):")
+    for name, ms in isolated_costs(files[:200]).items():
+        print(f"  {name}: {ms:.3f} ms alone")
 
     rng = np.random.default_rng(0)
     Y = rng.normal(size=(1000, 100, 7))

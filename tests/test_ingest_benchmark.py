@@ -23,4 +23,6 @@ def test_quick_run_prints_every_figure(tmp_path, capsys):
     assert rss and 0 < int(rss.group(1)) < 1024
     steps = [float(x) for x in re.findall(r": ([\d.]+) ms\n", out)]
     assert len(steps) == 6 and all(s > 0 for s in steps)
+    alone = [float(x) for x in re.findall(r": ([\d.]+) ms alone\n", out)]
+    assert len(alone) == 5 and all(s > 0 for s in alone)
     assert (tmp_path / "n40" / "complete").is_file()  # the bags are cached for the next run
