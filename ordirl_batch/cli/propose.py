@@ -12,8 +12,9 @@ from ordirl_batch.constants import DEFAULT_LAMBDA
 
 CampaignDir = Annotated[Path, typer.Option("--campaign", help="Campaign directory.")]
 Mode = Annotated[str, typer.Option(
-    "--mode", help="top: the probability of the top tier in a trust region around the best "
-                   "episodes; best: the same, for the one trajectory the model believes best "
+    "--mode", help="top: the --n mixtures of the best episodes most probably top tier, each "
+                   "scored where its execution lands, none a repeat; best: the same, for the "
+                   "one trajectory the model believes best "
                    "(use with --n 1); exploit: UCB with kappa = 2; explore: UCB with the "
                    "variable kappa of Eq. 8.")]
 Kappa = Annotated[float | None, typer.Option("--kappa", help="A fixed kappa (with exploit).")]
@@ -59,7 +60,7 @@ def propose_command(campaign: CampaignDir = Path("campaign"), mode: Mode = MODE_
                     demo_margin: DemoMargin = DEMO_MARGIN_HELP_DEFAULT,
                     start_tolerance: StartTolerance = START_TOLERANCE_HELP_DEFAULT,
                     wait: Wait = WAIT_DEFAULT) -> None:
-    """Choose --n latent points by UCB, decode them to trajectories and write them as MCAP.
+    """Choose --n proposals (--mode top by default, or UCB) and write them as MCAP trajectories.
 
     Each proposal is a JointState bag, a JointTrajectory for joint_trajectory_controller and a
     CSV, slowed down uniformly where a velocity or acceleration limit would be exceeded; its
