@@ -117,6 +117,23 @@ def _model_mse(campaign: Path, Z: np.ndarray, r: np.ndarray) -> float:
     return float(np.mean((mean - r) ** 2))
 
 
+def batch_gap(campaign: Path, ids: Sequence[str]) -> float:
+    """The smallest distance between two executions of one batch: RMS difference of their
+    ingested ProMP weights, as a share of the demonstrations' RMS spread about their mean. Two
+    executions of one motion (a repeated proposal, plans clipped onto one motion, one episode
+    replayed) are 0-1e-5 apart (the refit after execution); different ones, in the projectile
+    whose top tier is 1-2% of the pitch range, were 3e-3 apart or more where checked."""
+    from ordirl_batch.campaign import Campaign
+
+    df = Campaign(campaign).read_dataset()
+    W = np.asarray(df["weights"].to_numpy(), dtype=np.float64).reshape(df.height, -1)
+    where = {e: i for i, e in enumerate(df["episode_id"].to_list())}
+    B = W[[where[e] for e in ids]]
+    spread = np.sqrt(np.mean((W[:N_DEMOS] - W[:N_DEMOS].mean(0)) ** 2))
+    d = np.sqrt(np.mean((B[:, None] - B[None]) ** 2, axis=2))[np.triu_indices(len(ids), 1)]
+    return float(d.min() / spread)
+
+
 def run_method(method: str, base: Path, work: Path, family, seed: int, iterations: int,
                quick: bool, demo_best: float, evals) -> dict:
     from ordirl_batch.ingest.stage import ingest
@@ -137,11 +154,12 @@ def run_method(method: str, base: Path, work: Path, family, seed: int, iteration
         out = camp / "executions" / f"iter_{it:03d}"
         labels = family.execute(files, out)
         ingest([out], labels, camp, _ingest_config(family))
-        _, r, k = read_truth(out)
+        ids, r, k = read_truth(out)
         best = max(best, float(r.max()))
         rows.append({"iteration": it, "batch_mean": float(r.mean()), "best_so_far": best,
                      "regret": family.optimum - best, "top_share": float(np.mean(k == 2)),
-                     "rewards": r.tolist(), "tiers": k.tolist()})
+                     "rewards": r.tolist(), "tiers": k.tolist(),
+                     "min_gap": batch_gap(camp, ids)})
     result = {"rows": rows, "elapsed_s": time.perf_counter() - t0}
     if evals is not None and method.partition(":")[0] in MODEL_MSE_METHODS:
         fit_campaign(camp, _fit_config(family, seed, quick))

@@ -16,6 +16,18 @@ def _ci(v, digits: int = 2) -> str:
     return f"{v[0]:.{digits}f} ± {v[1]:.{digits}f}"
 
 
+REPEAT_GAP = 1e-3  # of the demos' weight spread: closer executions are one motion (campaign.py)
+
+
+def repeats(runs: list[dict], method: str) -> tuple[int, int] | None:
+    """``(batches holding two executions of one motion, batches)`` from each row's ``min_gap``
+    (``campaign.batch_gap``), None for runs without it."""
+    rows = [row for r in runs for row in r["methods"][method]["rows"]]
+    if any("min_gap" not in row for row in rows):
+        return None
+    return sum(row["min_gap"] < REPEAT_GAP for row in rows), len(rows)
+
+
 def table(path: Path) -> str:
     d = json.loads(path.read_text())
     s, its = d["summary"], d["iterations"]
@@ -29,13 +41,16 @@ def table(path: Path) -> str:
              f"({n_proc} process{'es' if n_proc > 1 else ''})",
              "",
              "| method | " + " | ".join(f"batch mean it {i}" for i in range(1, its + 1))
-             + " | total | best so far | regret | top share (last) | model MSE |",
-             "|---" * (its + 6) + "|"]
+             + " | total | best so far | regret | top share (last) | model MSE | batches with a "
+             "repeat |",
+             "|---" * (its + 7) + "|"]
     for m, per in s.items():
         mse = "-" if per["model_mse"] is None else _ci(per["model_mse"], 3)
+        rep = repeats(d["runs"], m)
         lines.append(f"| {m} | " + " | ".join(_ci(v) for v in per["batch_mean"])
                      + f" | {_ci(per['total'])} | {_ci(per['best_so_far'][-1])} | "
-                     f"{_ci(per['regret'][-1])} | {per['top_share'][-1][0]:.0%} | {mse} |")
+                     f"{_ci(per['regret'][-1])} | {per['top_share'][-1][0]:.0%} | {mse} | "
+                     f"{'-' if rep is None else f'{rep[0]}/{rep[1]}'} |")
     t = d.get("targets")
     if t:
         lines += ["", f"Targets for `{t['default']}`: at least every baseline at every iteration: "

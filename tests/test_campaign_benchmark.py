@@ -31,6 +31,7 @@ def test_campaign_benchmark_quick_run(tmp_path):
             assert r["regret"] == family.optimum - best
             assert r["batch_mean"] == np.mean(r["rewards"])
             assert r["top_share"] == np.mean(np.array(r["tiers"]) == 2)
+            assert np.isfinite(r["min_gap"]) and r["min_gap"] >= 0
             # The teacher's tier is Eq. (10) of the reward (tier scale: tier k is [k - .5, k + .5)).
             expect = np.clip(np.floor(np.array(r["rewards"]) + 0.5), 0, 2)
             np.testing.assert_array_equal(r["tiers"], expect)
