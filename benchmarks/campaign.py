@@ -122,7 +122,7 @@ def batch_gap(campaign: Path, ids: Sequence[str]) -> float:
     ingested ProMP weights, as a share of the demonstrations' RMS spread about their mean. Two
     executions of one motion (a repeated proposal, plans clipped onto one motion, one episode
     replayed) are 0-1e-5 apart (the refit after execution); different ones, in the projectile
-    whose top tier is 1-2% of the pitch range, were 3e-3 apart or more where checked."""
+    whose top tier is 1-2% of the pitch range, were 6e-4 apart or more in the run of record."""
     from ordirl_batch.campaign import Campaign
 
     df = Campaign(campaign).read_dataset()

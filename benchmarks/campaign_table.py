@@ -16,7 +16,7 @@ def _ci(v, digits: int = 2) -> str:
     return f"{v[0]:.{digits}f} ± {v[1]:.{digits}f}"
 
 
-REPEAT_GAP = 1e-3  # of the demos' weight spread: closer executions are one motion (campaign.py)
+REPEAT_GAP = 1e-4  # of the demos' weight spread: closer executions are one motion (campaign.py)
 
 
 def repeats(runs: list[dict], method: str) -> tuple[int, int] | None:

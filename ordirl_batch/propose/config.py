@@ -26,7 +26,10 @@ from ordirl_batch.propose.record import Proposal
 MODES = ("exploit", "explore", "top", "best")
 UCB_MODES = ("exploit", "explore")
 # The default: the best-measured mode of the campaign benchmark (benchmarks/campaign.py), chosen
-# on its tuning seeds 100-101 and reported on seeds 0-9 (benchmarks/RESULTS.md, "Campaigns").
+# on its tuning seeds (session 1: 100-101, top against exploit / explore; session 2: 100-103,
+# top's candidates, acquisition/top_tier.py) and reported on seeds 0-9 (benchmarks/RESULTS.md,
+# "Campaigns"), where it is above exploit, explore and every baseline but elite mixing at every
+# iteration in all three families.
 DEFAULT_MODE = "top"
 
 
