@@ -291,6 +291,8 @@ _TIME_SCRIPT = r"""
 import sys, time, json, numpy as np, torch
 torch.set_num_threads(1)
 from ordirl_batch import OrdinalGP
+d = np.load(sys.argv[1])
+OrdinalGP(3, seed=0).fit(d["X"][:30], d["y"][:30])  # untimed warm-up: torch's first calls
 out = {}
 for path in sys.argv[1:]:
     d = np.load(path)
