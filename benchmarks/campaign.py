@@ -79,7 +79,8 @@ def _propose(campaign: Path, mode: str, seed: int, iteration: int, quick: bool) 
     kw = dict(item.split("=") for item in opts.split(";") if item)
     lambda_ = float(kw.pop("lambda", DEFAULT_LAMBDA))
     flags = ("landing", "novel")
-    kw = {k: v if k == "criterion" else int(v) if k.startswith("n_") else bool(int(v))
+    ints = ("n_candidates", "n_mixtures", "k_min")
+    kw = {k: v if k == "criterion" else int(v) if k in ints else bool(int(v))
           if k in flags else None if v == "none" else float(v) for k, v in kw.items()}
     top = TopTierOptions(**kw)
     report = propose(campaign, ProposeConfig(mode=mode, n=BATCH, seed=seed * 1000 + iteration,

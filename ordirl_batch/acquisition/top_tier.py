@@ -32,6 +32,7 @@ import torch
 
 from ordirl_batch.acquisition.batch import BatchPick, BatchResult
 from ordirl_batch.acquisition.box import SearchBox
+from ordirl_batch.acquisition.mixtures import DEFAULT_K_MIN
 from ordirl_batch.errors import InputDataError
 
 # Chosen on the campaign benchmark's tuning seeds (100, 101), not the reported ones (0..9); mean
@@ -74,7 +75,8 @@ class TopTierOptions:
     posterior mean, kappa = 0); ``saturation``: see :func:`pick_batch`; ``landing``: score each
     candidate where its execution lands (``propose._select_top``), not where it is; ``novel``:
     keep the batch apart from the episodes already executed too (mode ``top``; ``best`` may
-    name an executed one)."""
+    name an executed one); ``k_min``: the elites are the best tier's episodes topped up to
+    ``k_min`` by the model's mean (``mixtures.elite_indices``)."""
 
     n_candidates: int = DEFAULT_REGION_CANDIDATES
     radius: float = DEFAULT_RADIUS
@@ -84,12 +86,13 @@ class TopTierOptions:
     saturation: float | None = DEFAULT_SATURATION
     landing: bool = True
     novel: bool = DEFAULT_NOVEL
+    k_min: int = DEFAULT_K_MIN
 
     def __post_init__(self) -> None:
         if self.criterion not in CRITERIA:
             raise InputDataError(f"criterion must be one of {CRITERIA}, got {self.criterion!r}")
         if (self.n_candidates < 0 or not self.radius > 0 or not self.separation >= 0
-                or self.n_mixtures < 0
+                or self.n_mixtures < 0 or self.k_min < 1
                 or (self.saturation is not None and not 0 < self.saturation <= 1)):
             raise InputDataError(f"bad top-tier options: n_candidates={self.n_candidates}, "
                                  f"radius={self.radius}, separation={self.separation}, "

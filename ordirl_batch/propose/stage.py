@@ -167,7 +167,7 @@ def _select_top(fitted: Any, df: Any, box: SearchBox, config: ProposeConfig, tim
     W = np.asarray(df["weights"].to_numpy(), dtype=np.float64).reshape(df.height, -1)
     mu, _ = fitted.reward.predict(Z[lab])
     rng = np.random.default_rng([config.seed, 10])
-    W_mix = elite_mixtures(W[lab], y[lab], mu, config.top.n_mixtures, rng)
+    W_mix = elite_mixtures(W[lab], y[lab], mu, config.top.n_mixtures, rng, config.top.k_min)
     Z_region, region = region_candidates(fitted.reward, box, Z[lab], y[lab], seed=config.seed,
                                          options=config.top)
     W_plan = np.vstack([W_mix, fitted.decode(Z_region)[0]])
