@@ -42,6 +42,7 @@ import numpy as np
 if __package__ in (None, ""):
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
+from benchmarks.common import setup_numerics  # noqa: E402
 from benchmarks.fit_families import (  # noqa: E402
     FAMILIES,
     Instance,
@@ -385,6 +386,7 @@ def run_set(seeds: list[int], families: list[str], methods: list[str],
     return rows
 
 
+@setup_numerics
 def main(argv: list[str] | None = None) -> dict:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--tuning", type=int, default=4, help="tuning seeds 0..T-1")
@@ -411,9 +413,6 @@ def main(argv: list[str] | None = None) -> dict:
                 print(f"\n## {name}\n" + tables(saved[name]["summary"], saved["methods"]))
                 print(json.dumps(saved[name]["targets"], indent=1))
         return saved
-    import torch
-
-    torch.set_num_threads(1)
     families = [f for f in args.families.split(",") if f]
     methods = [m for m in args.methods.split(",") if m]
     max_iter = 15 if args.quick else None

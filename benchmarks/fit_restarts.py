@@ -22,23 +22,22 @@ import numpy as np
 if __package__ in (None, ""):
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
+from benchmarks.common import setup_numerics  # noqa: E402
 from benchmarks.fit import REPORTING_BASE, _ordirl_proba, scores  # noqa: E402
 from benchmarks.fit_families import FAMILIES, make_instance  # noqa: E402
 
 STARTS = (1, 2, 3)
 
 
+@setup_numerics
 def main(argv: list[str] | None = None) -> list[dict]:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--seeds", type=int, default=6)
     p.add_argument("--out", type=Path, default=Path(__file__).resolve().parent / "results"
                    / "fit_restarts.json")
     a = p.parse_args(argv)
-    import torch
-
     from ordirl_batch import OrdinalGP
 
-    torch.set_num_threads(1)
     assert a.seeds <= REPORTING_BASE  # tuning seeds only
     rows = []
     for fam in FAMILIES:

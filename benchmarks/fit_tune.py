@@ -22,6 +22,7 @@ import numpy as np
 if __package__ in (None, ""):
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
+from benchmarks.common import setup_numerics  # noqa: E402
 from benchmarks.fit import REPORTING_BASE, run_ours  # noqa: E402
 from benchmarks.fit_families import make_instance  # noqa: E402
 
@@ -61,6 +62,7 @@ RATERS = {  # hierarchical prior widths, raters family
 CONFIGS |= ROUND3 | RATERS
 
 
+@setup_numerics
 def main(argv: list[str] | None = None) -> dict:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--seeds", type=int, default=6)
@@ -69,11 +71,8 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("--out", type=Path, default=Path(__file__).resolve().parent / "results"
                    / "fit_tune.json")
     a = p.parse_args(argv)
-    import torch
-
     from ordirl_batch.model import params
 
-    torch.set_num_threads(1)
     seeds = list(range(a.seeds))
     assert max(seeds) < REPORTING_BASE  # tuning seeds only
     insts = [make_instance(f, s) for f in a.families.split(",") for s in seeds]

@@ -30,6 +30,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from benchmarks.common import setup_numerics  # noqa: E402
+
 GP_OPTS = dict(n_restarts=1, max_iter=200)  # the benchmark refits often: one start each
 
 
@@ -231,6 +233,7 @@ def part_iteration(repeats: int = 2) -> dict:
     return {"rows": rows, "load_average": load}
 
 
+@setup_numerics
 def main(argv=None) -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--part", choices=["all", "timing", "toy", "iteration"], default="all")
@@ -238,9 +241,6 @@ def main(argv=None) -> None:
     p.add_argument("--sizes", default="20,100,500", help="episode counts of the timing part")
     p.add_argument("--json", type=Path, help="also write the figures to this JSON file")
     args = p.parse_args(argv)
-    import torch
-
-    torch.set_num_threads(1)
     results = {}
     if args.part in ("all", "timing"):
         results["timing"] = part_timing(tuple(int(v) for v in args.sizes.split(",")))

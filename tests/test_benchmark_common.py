@@ -66,3 +66,20 @@ def test_importing_any_benchmark_module_leaves_torch_threads_alone():
     assert res.returncode == 0, res.stderr
     imported, changed = res.stdout.split(" ", 1)
     assert int(imported) >= 15 and changed.strip() == "[]"
+
+
+def test_no_benchmark_sets_torch_threads_for_good():
+    """``torch.set_num_threads`` is called only by ``common.torch_threads`` (which restores it);
+    a benchmark's own subprocess scripts (strings) are their own processes and not counted."""
+    import ast
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parent.parent / "benchmarks"
+    calls = []
+    for path in sorted(root.glob("*.py")):
+        tree = ast.parse(path.read_text())
+        for node in ast.walk(tree):
+            if (isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute)
+                    and node.func.attr == "set_num_threads"):
+                calls.append(f"{path.name}:{node.lineno}")
+    assert len(calls) == 2 and all(c.startswith("common.py:") for c in calls), calls
