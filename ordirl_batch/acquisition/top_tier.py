@@ -1,4 +1,4 @@
-"""Acquisition on the probability of the top tier, inside a trust region around the best episodes.
+"""Acquisition on the probability of the top tier, among mixtures of the best episodes' weights.
 
 ``p_top(z) = p(o = C - 1 | z)``, the ordinal GP's closed-form predictive marginal (Eq. 3 with the
 latent variance added), is bounded by 1: unlike ``mu + kappa sigma`` on the latent reward it does
