@@ -310,17 +310,22 @@ def cpu_breakdown(files: list[Path]) -> dict[str, float]:
         "+ checks, trim, resample, sha256 (process_task)": lambda i: process_task(tasks[i],
                                                                                  spec),
     }
-    out = {}
     t0 = time.process_time()
     ros2_decode(files)
-    out["mcap-ros2-support read + decode (the baseline, for scale)"] = \
-        (time.process_time() - t0) / len(files) * 1e3
+    return {"mcap-ros2-support read + decode (the baseline, for scale)":
+            (time.process_time() - t0) / len(files) * 1e3, **per_bag_ms(steps, len(files))}
+
+
+def per_bag_ms(steps: dict, n: int) -> dict[str, float]:
+    """CPU ms per bag (``time.process_time``) of each ``step(i)`` over bags ``0..n-1``, after
+    one untimed call."""
+    out = {}
     for name, fn in steps.items():
         fn(0)
         t0 = time.process_time()
-        for i in range(len(files)):
+        for i in range(n):
             fn(i)
-        out[name] = (time.process_time() - t0) / len(files) * 1e3
+        out[name] = (time.process_time() - t0) / n * 1e3
     return out
 
 
@@ -345,14 +350,7 @@ def isolated_costs(files: list[Path]) -> dict[str, float]:
             raws[i].t[spans[i][0]:spans[i][1]], raws[i].positions[spans[i][0]:spans[i][1]], 100),
         "median rate (episode._rate_hz)": lambda i: episode._rate_hz(raws[i].t),
     }
-    out = {}
-    for name, fn in steps.items():
-        fn(0)
-        t0 = time.process_time()
-        for i in range(len(files)):
-            fn(i)
-        out[name] = (time.process_time() - t0) / len(files) * 1e3
-    return out
+    return per_bag_ms(steps, len(files))
 
 
 def same_results(a: Path, b: Path) -> bool:
