@@ -115,6 +115,9 @@ def test_ray_engine_starts_and_stops_its_own_ray(make_logs, tmp_path):
     logs = make_logs(n=6)
     ours = ingest([logs], None, tmp_path / "ray", IngestConfig(engine="ray", progress=False))
     assert not ray.is_initialized()
+    # Its workers run at this process's priority (Ray's own default is niceness 15).
+    nice = map_files(lambda f, spec: os.nice(0), [logs] * 4, None, progress=False, engine="ray")
+    assert not ray.is_initialized() and nice == [os.nice(0)] * 4
     assert re.fullmatch(r"ray, \d+ task\(s\) on \d+ CPU\(s\); a local Ray started in "
                         r"\d+\.\d\d s and stopped in \d+\.\d\d s", ours.engine_note)
     local = ingest([logs], None, tmp_path / "local", IngestConfig(workers=2, progress=False))

@@ -140,7 +140,8 @@ LOCAL_RAY_OBJECT_STORE = 128 * 2**20  # results are small (a batch of 64 episode
 def _local_ray_options() -> dict:
     """``ray.init`` options of the local Ray that ``--engine ray`` starts: this machine's cores,
     no dashboard, no runtime environment, a small object store (Ray's default reserves 30% of
-    the RAM for it), errors only in the log, workers' output not forwarded."""
+    the RAM for it), errors only in the log, workers' output not forwarded (and, set in the
+    environment by the caller: workers at niceness 0, no usage statistics)."""
     return dict(num_cpus=os.cpu_count() or 1, include_dashboard=False,
                 object_store_memory=LOCAL_RAY_OBJECT_STORE, logging_level=logging.ERROR,
                 log_to_driver=False)
@@ -157,8 +158,12 @@ def _ray(fn, files: Sequence[Path], spec, address: str | None,
     if not ray.is_initialized():
         if address:
             _check_reachable(address)
-        # A local Ray started here reports nothing to Ray's usage statistics unless asked to.
-        os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
+        if not address:
+            # The local Ray started here reports nothing to Ray's usage statistics, and its
+            # workers run at this command's priority, as the local pool's do (Ray's default
+            # niceness 15 starves them on a machine with any other load), unless asked otherwise.
+            os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
+            os.environ.setdefault("RAY_worker_niceness", "0")
         t0 = time.perf_counter()
         try:
             if address:
@@ -167,7 +172,11 @@ def _ray(fn, files: Sequence[Path], spec, address: str | None,
                 ray.init(**_local_ray_options())
         except (ConnectionError, RuntimeError, ValueError) as e:
             where = f"the Ray cluster at {address!r}" if address else "a local Ray"
-            raise InputDataError(f"cannot start or reach {where} ({e})") from None
+            hint = ""
+            if address and "RAY_AUTH_MODE" not in os.environ:
+                hint = ("; if the cluster uses Ray's token authentication, set RAY_AUTH_MODE=token "
+                        "(Ray does not send its token to an explicit address otherwise)")
+            raise InputDataError(f"cannot start or reach {where} ({e}){hint}") from None
         started = True
         stats["ray_start_s" if not address else "ray_connect_s"] = time.perf_counter() - t0
     try:
