@@ -36,30 +36,21 @@ def _fmt(values: list[float]) -> str:
     return "[" + ", ".join(f"{v:.3g}" for v in values) + "]"
 
 
-def _latent_dim(value: str) -> int | None:
-    if value.strip().lower() == "auto":
+def _keyword_or_number(value: str, keyword: str, cast: type, *, strict: bool, option: str):
+    """``None`` for ``keyword`` (any case), else ``cast(value)``, which must be > 0 (``strict``)
+    or >= 0; anything else is one ``BadParameter`` line naming ``option``."""
+    if value.strip().lower() == keyword:
         return None
+    bound = "> 0" if strict else ">= 0"
+    kind = "an integer" if cast is int else "a number"
     try:
-        q = int(value)
+        x = cast(value)
     except ValueError:
-        raise typer.BadParameter(f"expected 'auto' or an integer >= 0, got {value!r}",
-                                 param_hint="--latent-dim") from None
-    if q < 0:
-        raise typer.BadParameter(f"must be >= 0, got {q}", param_hint="--latent-dim")
-    return q
-
-
-def _sigma(value: str) -> float | None:
-    if value.strip().lower() == "learn":
-        return None
-    try:
-        s = float(value)
-    except ValueError:
-        s = -1.0
-    if not s > 0:
-        raise typer.BadParameter(f"expected 'learn' or a number > 0, got {value!r}",
-                                 param_hint="--sigma")
-    return s
+        x = None
+    if x is None or not (x > 0 if strict else x >= 0):
+        raise typer.BadParameter(f"expected {keyword!r} or {kind} {bound}, got {value!r}",
+                                 param_hint=option)
+    return x
 
 
 @handles_errors
@@ -71,9 +62,11 @@ def fit_command(campaign: CampaignDir = Path("campaign"), latent_dim: LatentDim 
     """Fit the latent space and the reward model; save CAMPAIGN/model/ and print a report."""
     from ordirl_batch.model.stage import FitConfig, fit_campaign
 
-    config = FitConfig(latent_dim=_latent_dim(latent_dim), seed=seed, n_restarts=restarts,
-                       k_folds=folds, kernel=kernel, sigma=_sigma(sigma),
-                       paper_faithful=paper_faithful, refit_latent=refit_latent)
+    latent_q = _keyword_or_number(latent_dim, "auto", int, strict=False, option="--latent-dim")
+    sigma_value = _keyword_or_number(sigma, "learn", float, strict=True, option="--sigma")
+    config = FitConfig(latent_dim=latent_q, seed=seed, n_restarts=restarts, k_folds=folds,
+                       kernel=kernel, sigma=sigma_value, paper_faithful=paper_faithful,
+                       refit_latent=refit_latent)
     r = fit_campaign(campaign, config, wait=wait)
     counts = ", ".join(f"{name}: {n}" for name, n in r.counts.items())
     out.print(f"fitted {r.n_labelled} labelled of {r.n_episodes} episodes ({counts})")
