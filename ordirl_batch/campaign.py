@@ -44,6 +44,7 @@ from ordirl_batch.constants import (
     RECORDING_FILE,
 )
 from ordirl_batch.errors import CampaignError, OrdirlError, OutputError
+from ordirl_batch.layout import TopicLayout  # its own module: ingest's workers import no polars
 from ordirl_batch.schemas import load_schema, read_json, validate
 
 F = TypeVar("F", bound=Callable[..., Any])
@@ -60,36 +61,6 @@ def package_versions() -> dict[str, str]:
         except PackageNotFoundError:
             out[name] = "unknown"
     return out
-
-
-@dataclass(frozen=True)
-class TopicLayout:
-    """One topic of the campaign's recordings and its columns (``manifest.channel_layout``).
-
-    Attributes:
-        topic: the MCAP topic (one per arm on a bimanual rig).
-        schema_name: its schema.
-        names: joint names as in the messages' ``name`` field, in column order; ``()`` when the
-            recordings had empty name arrays (read positionally).
-        channels: the columns of this topic in ``Manifest.channels`` (names prefixed by the topic
-            where two topics share a name; ``joint_0``... or ``--joints`` names when unnamed).
-    """
-
-    topic: str
-    schema_name: str
-    names: tuple[str, ...]
-    channels: tuple[str, ...]
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "names", tuple(self.names))
-        object.__setattr__(self, "channels", tuple(self.channels))
-        if self.names and len(self.names) != len(self.channels):
-            raise CampaignError(f"channel_layout: topic {self.topic!r} has {len(self.names)} "
-                                f"names but {len(self.channels)} channels")
-
-    def to_json(self) -> dict[str, Any]:
-        return {"topic": self.topic, "schema_name": self.schema_name, "names": list(self.names),
-                "channels": list(self.channels)}
 
 
 _ITER_RE = re.compile(r"^iter_(\d{3,})$")  # iter_001 ... iter_999, iter_1000 ...

@@ -165,3 +165,15 @@ def test_ray_engine_equals_local(make_logs, tmp_path, local_ray):
     assert errors[0] == errors[1] and errors[0].startswith(str(bad))
     assert snapshot(remote) == before
     assert np.isfinite(a["recon_rmse"].to_numpy()).all()
+
+
+def test_the_per_file_work_imports_neither_polars_nor_rich():
+    """A fresh Ray worker imports what it unpickles (``pool._run_batch``, ``process_task``,
+    the tasks, the results): the stage's polars/jsonschema, rich's bar, DTW and the ROS 2
+    fallback decoder stay out of it (0.37 s of import per worker when they did not)."""
+    code = ("import sys, ordirl_batch.ingest.pool, ordirl_batch.ingest.episode; "
+            "print(' '.join(m for m in ('polars', 'jsonschema', 'rich', 'dtaidistance', "
+            "'mcap_ros2.decoder', 'ordirl_batch.campaign') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, env={**os.environ, "PYTHONPATH": str(REPO)})
+    assert out.stdout.strip() == ""

@@ -9,7 +9,6 @@ All functions return new arrays; inputs are never changed.
 from __future__ import annotations
 
 import numpy as np
-from dtaidistance import dtw_ndim
 
 from ordirl_batch.errors import InputDataError
 from ordirl_batch.promp import phase_grid
@@ -103,6 +102,8 @@ def dtw_align(Y: np.ndarray, reference: np.ndarray, window: float = 0.1,
     Returns:
         The warped demo, shape ``(n, d)``.
     """
+    from dtaidistance import dtw_ndim  # here: the per-file work (trim, resample) needs no DTW
+
     Y = np.asarray(Y, dtype=np.float64)
     R = np.asarray(reference, dtype=np.float64)
     if Y.shape != R.shape or Y.ndim != 2:

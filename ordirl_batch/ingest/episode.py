@@ -14,12 +14,12 @@ from pathlib import Path
 
 import numpy as np
 
-from ordirl_batch.campaign import TopicLayout
 from ordirl_batch.errors import InputDataError, McapInputError
 from ordirl_batch.ingest.align import DEFAULT_REL_THRESHOLD, moving_span, resample_phase
 from ordirl_batch.ingest.discover import Source, discover_sources
 from ordirl_batch.io.mcap_chunks import DEFAULT_MAX_CHUNK_BYTES
 from ordirl_batch.io.mcap_reader import hash_recording, read_recording
+from ordirl_batch.layout import TopicLayout
 from ordirl_batch.quantiles import column_stats, median
 
 DEFAULT_MIN_SAMPLES = 20  # fewest samples of motion we fit (and fewest a truncated file must keep)

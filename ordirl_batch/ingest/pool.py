@@ -27,16 +27,6 @@ from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from pathlib import Path
 from typing import TypeVar
 
-from rich.console import Console
-from rich.progress import (
-    BarColumn,
-    MofNCompleteColumn,
-    Progress,
-    TextColumn,
-    TimeElapsedColumn,
-    TimeRemainingColumn,
-)
-
 from ordirl_batch.errors import InputDataError, OrdirlError
 from ordirl_batch.procs import set_parent_death_signal
 
@@ -228,6 +218,16 @@ def map_files(fn: Callable[[Path, S], R], files: Sequence[Path], spec: S, *, wor
         results = _ray(fn, files, spec, ray_address, stats)
     if not progress:
         return _collect(results, None)
+    from rich.console import Console  # here: a Ray worker importing this module needs no rich
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
+
     columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
                TimeElapsedColumn(), TimeRemainingColumn())
     with Progress(*columns, console=Console(stderr=True), transient=True) as bar:

@@ -30,7 +30,6 @@ from pathlib import Path
 
 import numpy as np
 from mcap.records import Schema
-from mcap_ros2.decoder import DecoderFactory
 
 from ordirl_batch.constants import CDR_ENCODING, JOINT_STATE_SCHEMA, ROS2_SCHEMA_ENCODING
 from ordirl_batch.errors import McapInputError
@@ -357,6 +356,8 @@ def _equal_bytes(rows: np.ndarray, row: np.ndarray, a: int, b: int) -> np.ndarra
 
 
 def _ros2_decoder(block: MessageBlock, path: str | Path):
+    from mcap_ros2.decoder import DecoderFactory  # here: only the fallback needs it
+
     try:
         decoder = (DecoderFactory().decoder_for(block.channel.message_encoding, block.schema)
                    if block.schema is not None else None)

@@ -12,8 +12,8 @@ from collections import Counter
 from collections.abc import Sequence
 from pathlib import Path
 
-from ordirl_batch.campaign import TopicLayout
 from ordirl_batch.errors import McapInputError
+from ordirl_batch.layout import TopicLayout
 
 
 def unnamed_names(d: int) -> tuple[str, ...]:

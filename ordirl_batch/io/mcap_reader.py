@@ -21,7 +21,6 @@ from typing import Any
 import numpy as np
 from mcap.reader import SeekingReader
 
-from ordirl_batch.campaign import TopicLayout
 from ordirl_batch.constants import FOXGLOVE_POSE_SCHEMA
 from ordirl_batch.errors import McapInputError
 from ordirl_batch.io.channels import topic_layout
@@ -42,6 +41,7 @@ from ordirl_batch.io.topics import (  # noqa: F401 - re-exported: the reader's p
     choose_topic,
     choose_topics,
 )
+from ordirl_batch.layout import TopicLayout
 
 
 @dataclass(frozen=True)
