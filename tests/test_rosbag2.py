@@ -82,6 +82,22 @@ def test_discovery_is_recursive_and_ids_are_folder_names_and_stems(make_bag, mak
         found[1].bag
 
 
+def test_discovery_does_not_follow_linked_folders_and_splits_bag_from_loose(make_bag,
+                                                                            make_episode,
+                                                                            tmp_path):
+    root = tmp_path / "recordings"
+    make_episode("real", tmp_path / "elsewhere")
+    root.mkdir()
+    (root / "linked").symlink_to(tmp_path / "elsewhere", target_is_directory=True)
+    make_episode("zeta", root)
+    make_bag("s", _one_arm(1), folder=root / "b" / "c", split_at_s=1.0)  # s_0, s_1
+    make_episode("s_7", root / "b" / "mixed")  # one split-like name alone is a bag folder...
+    make_episode("other", root / "b" / "mixed")  # ... not with a loose file beside it
+    found = discover_sources([root])
+    assert [s.episode_id for s in found] == ["other", "s", "s_7", "zeta"]
+    assert [s.is_bag for s in found] == [False, True, False, False]
+
+
 def test_campaign_folders_are_not_searched_for_recordings(make_bag, make_episode, tmp_path):
     root = tmp_path / "work"
     make_bag("take_1", _one_arm(), folder=root / "recordings")

@@ -56,30 +56,42 @@ def _loose(f: Path, resolved: Path | None = None) -> Source:
 
 
 def _search(root: Path) -> list[Source]:
+    """Recordings under ``root``, top down, folders in name order (as ``os.walk``, symbolic
+    links to folders not followed); a folder's entries come from one ``os.scandir``, whose
+    file types need no ``stat`` per file."""
     found: list[Source] = []
-    for here, dirs, files in os.walk(root):
-        folder = Path(here)
-        dirs[:] = sorted(d for d in dirs if not d.startswith("."))
+    folders = [root]
+    while folders:
+        folder = folders.pop()
         if folder != root and is_bag_folder(folder):
             found.append(_bag(folder))
-            dirs[:] = []  # its files are the bag's
-            continue
+            continue  # its files are the bag's
         if folder != root and (folder / MANIFEST_FILE).is_file():
-            dirs[:] = []  # a campaign or a proposal batch, not recordings
+            continue  # a campaign or a proposal batch, not recordings
+        try:
+            with os.scandir(folder) as it:
+                entries = sorted(it, key=lambda e: e.name)
+        except OSError:  # unreadable: skipped, as os.walk does
             continue
         real = None  # the folder resolved once, not each file
-        for f in sorted(files):
-            path = folder / f
+        subfolders = []
+        for e in entries:
+            if e.is_dir():
+                if not e.name.startswith(".") and not e.is_symlink():
+                    subfolders.append(folder / e.name)
+                continue
+            path = folder / e.name
             if path.suffix.lower() != ".mcap":  # .mcap, .MCAP, .Mcap ...
                 continue
-            if path.is_symlink():
+            if e.is_symlink():
                 if not path.exists():
                     raise McapInputError(f"broken symbolic link (to {os.readlink(path)})", path)
                 if path.is_file():
                     found.append(_loose(path))
-            elif path.is_file():
+            elif e.is_file():
                 real = folder.resolve() if real is None else real
-                found.append(_loose(path, real / f))
+                found.append(_loose(path, real / e.name))
+        folders += reversed(subfolders)  # the first one next: depth first, in name order
     return found
 
 

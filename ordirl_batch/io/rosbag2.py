@@ -50,8 +50,14 @@ def is_bag_folder(folder: Path) -> bool:
     """A folder with ``metadata.yaml``, or whose ``.mcap`` files are all ``<name>_<k>.mcap``."""
     if (folder / METADATA_FILE).is_file():
         return True
-    files = [f for f in folder.glob("*.mcap") if f.is_file()]
-    return bool(files) and all(_split_index(folder, f) is not None for f in files)
+    found = False  # a file is stat-ed only when its name does not already decide
+    for f in folder.glob("*.mcap"):
+        if _split_index(folder, f) is None:
+            if f.is_file():
+                return False
+        elif not found and f.is_file():
+            found = True
+    return found
 
 
 def read_bag_info(folder: str | Path) -> BagInfo:
