@@ -158,8 +158,8 @@ def _ray(fn, files: Sequence[Path], spec, address: str | None,
         try:
             if address:
                 ray.init(address=address, logging_level=logging.ERROR, log_to_driver=False)
-            else:
-                ray.init(**_local_ray_options())
+            else:  # "local": a new Ray even where one is running (ray.init() would join it)
+                ray.init(address="local", **_local_ray_options())
         except (ConnectionError, RuntimeError, ValueError) as e:
             where = f"the Ray cluster at {address!r}" if address else "a local Ray"
             hint = ""
