@@ -62,6 +62,7 @@ from mcap.reader import make_reader  # noqa: E402
 from mcap_ros2.decoder import DecoderFactory  # noqa: E402
 from typer.testing import CliRunner  # noqa: E402
 
+from benchmarks.common import write_results  # noqa: E402
 from ordirl_batch import promp  # noqa: E402
 from ordirl_batch.campaign import Campaign  # noqa: E402
 from ordirl_batch.cli.main import app  # noqa: E402
@@ -205,6 +206,7 @@ class TreeRss:
 
         self.root = psutil.Process(pid)
         self.dt, self.peak_tree, self.peak_root, self.peak_uss, self.peak_pss = dt, 0, 0, 0, 0
+        self.cpu: dict[int, tuple[str, float]] = {}  # pid -> (name, last CPU s seen)
         self._stop = threading.Event()
         self._threads = [threading.Thread(target=f, daemon=True) for f in (self._rss, self._uss)]
         for t in self._threads:
@@ -225,6 +227,9 @@ class TreeRss:
         for p in procs:
             try:
                 info = p.memory_full_info() if what != ("rss",) else p.memory_info()
+                if what == ("rss",):
+                    t = p.cpu_times()
+                    self.cpu[p.pid] = (p.name(), t.user + t.system)
             except psutil.Error:
                 continue
             for k, name in enumerate(what):
@@ -263,8 +268,14 @@ def ingest_subprocess(logs: Path, labels: Path, campaign: Path, *args: str) -> d
     sampler.stop()
     if proc.returncode != 0:
         sys.exit(f"ordirl ingest {' '.join(args)} failed: {err.strip()}")
+    names: dict[str, int] = {}
+    for name, _ in sampler.cpu.values():
+        names[name] = names.get(name, 0) + 1
     return {"wall": wall, "tree": sampler.peak_tree, "root": sampler.peak_root,
-            "uss": sampler.peak_uss, "pss": sampler.peak_pss}
+            "uss": sampler.peak_uss, "pss": sampler.peak_pss,
+            "tree_cpu": sum(c for _, c in sampler.cpu.values()),
+            "root_cpu": sampler.cpu.get(proc.pid, ("", float("nan")))[1],
+            "processes": dict(sorted(names.items()))}
 
 
 def start_ray_cluster(cpus: int) -> tuple[subprocess.Popen, str]:
@@ -369,8 +380,12 @@ def main(argv: list[str] | None = None) -> None:
                     default=Path(tempfile.gettempdir()) / "ordirl-bench-ingest")
     ap.add_argument("--quick", action="store_true", help="40 bags (smoke run)")
     ap.add_argument("--no-ray", action="store_true", help="skip the Ray engine")
+    ap.add_argument("--out", type=Path, default=None,
+                    help="folder for ingest.json (default: benchmarks/results, none with --quick)")
     args = ap.parse_args(argv)
     n_demos = 40 if args.quick else args.n_demos
+    if args.out is None and not args.quick:
+        args.out = REPO / "benchmarks" / "results"
     load0 = os.getloadavg()
     t0 = time.perf_counter()
     logs, labels = generate(args.cache, n_demos, args.workers)
@@ -406,12 +421,18 @@ def main(argv: list[str] | None = None) -> None:
             ray_cost[key] = ray_costs(out)
             same["ray"] = same_results(work / "local", work / "ray")
             cluster, address = start_ray_cluster(os.cpu_count() or 1)
+            auth = os.environ.get("RAY_AUTH_MODE")
+            # A Ray 2.60 started by ray.init() uses token authentication; a driver given its
+            # address sends Ray's token only when told to (Ray reads the token itself).
+            os.environ["RAY_AUTH_MODE"] = auth or "token"
             try:
                 key = "ordirl ingest --engine ray --ray-address (Ray running)"
                 times[key], out = ingest_in_process(logs, labels, work / "ray_addr", "--engine",
                                                     "ray", "--ray-address", address)
                 ray_cost[key] = ray_costs(out)
             finally:
+                if auth is None:
+                    del os.environ["RAY_AUTH_MODE"]
                 cluster.stdin.close()
                 cluster.wait(60)
             same["ray --ray-address"] = same_results(work / "local", work / "ray_addr")
@@ -463,14 +484,19 @@ def main(argv: list[str] | None = None) -> None:
               f"memory (target < 1024 MiB): command RSS {r['root'] / 2**20:.0f} MiB, process "
               f"tree RSS sum {r['tree'] / 2**20:.0f} MiB (upper bound), PSS sum "
               f"{r['pss'] / 2**20:.0f} MiB (shared pages split), USS sum "
-              f"{r['uss'] / 2**20:.0f} MiB (lower bound)")
+              f"{r['uss'] / 2**20:.0f} MiB (lower bound); CPU of the tree (last sample of "
+              f"each process) {r['tree_cpu']:.2f} s, the command's own {r['root_cpu']:.2f} s, "
+              f"{sum(r['processes'].values())} processes: "
+              + ", ".join(f"{k} x{v}" for k, v in r["processes"].items()))
 
     print("\nCPU per bag, one process, first 200 bags (each step includes the ones above it):")
-    for name, ms in cpu_breakdown(files[:200]).items():
+    breakdown = cpu_breakdown(files[:200])
+    for name, ms in breakdown.items():
         print(f"  {name}: {ms:.3f} ms")
     print("Steps of process_task after the read, each alone on episodes already read (first 200 "
           "bags, cache warm):")
-    for name, ms in isolated_costs(files[:200]).items():
+    alone = isolated_costs(files[:200])
+    for name, ms in alone.items():
         print(f"  {name}: {ms:.3f} ms alone")
 
     rng = np.random.default_rng(0)
@@ -484,6 +510,21 @@ def main(argv: list[str] | None = None) -> None:
     print(f"ProMP fit of 1,000 aligned demos (100 phases, 7 dofs, 12 basis): "
           f"{statistics.median(fit) * 1e3:.1f} ms median of 7  (target < 1 s)")
     print(f"load after: {' '.join(f'{x:.2f}' for x in load1)}")
+    if args.out is not None:
+        path = write_results(args.out, "ingest", {
+            "bags": {"n": n, "seeds": f"0..{n - 1}", "messages": n_msgs, "mb_on_disk": size / 1e6,
+                     "mb_decompressed": raw_bytes / 1e6, "joints": len(JOINTS), "rate_hz": RATE,
+                     "duration_s": DURATION},
+            "cpus": os.cpu_count(), "load_before": load0, "load_after": load1,
+            "workers": args.workers, "wall_s": times, "cpu_s": cpus,
+            "x_baseline": {k: t_base / t for k, t in times.items()},
+            "x_ceiling_1": {k: t_c1 / t for k, t in times.items()},
+            "x_ceiling_n": {k: t_c2 / t for k, t in times.items()},
+            "x_local": {k: t / t_local for k, t in times.items() if "--engine" in k},
+            "ray_start_stop_s": ray_cost, "identical_to_local": same, "subprocess_runs": rss,
+            "cpu_ms_per_bag_steps": breakdown, "cpu_ms_per_bag_alone": alone,
+            "promp_fit_1000_ms": statistics.median(fit) * 1e3})
+        print(f"results: {path}")
     if not all(same.values()):
         sys.exit("engines disagree")
 

@@ -3,13 +3,16 @@ from real runs of each contender, and the whole command's results agree across p
 
 from __future__ import annotations
 
+import json
 import re
+
+import pytest
 
 from benchmarks import ingest as bench
 
 
 def test_quick_run_prints_every_figure(tmp_path, capsys):
-    bench.main(["--quick", "--no-ray", "--cache", str(tmp_path)])
+    bench.main(["--quick", "--no-ray", "--cache", str(tmp_path), "--out", str(tmp_path)])
     out = capsys.readouterr().out
     assert "40 bags, 50040 messages" in out  # 40 bags x 1,251 JointState messages, all decoded
     for row in ("mcap-ros2-support read+decode (1 process)", "ceiling: read + decompress",
@@ -26,3 +29,10 @@ def test_quick_run_prints_every_figure(tmp_path, capsys):
     alone = [float(x) for x in re.findall(r": ([\d.]+) ms alone\n", out)]
     assert len(alone) == 5 and all(s > 0 for s in alone)
     assert (tmp_path / "n40" / "complete").is_file()  # the bags are cached for the next run
+    saved = json.loads((tmp_path / "ingest.json").read_text())
+    assert saved["bags"]["n"] == 40 and saved["bags"]["messages"] == 50040
+    assert saved["identical_to_local"] == {"local (subprocess)": True}
+    local = "ordirl ingest --engine local --workers 2"
+    assert saved["x_baseline"][local] == pytest.approx(
+        saved["wall_s"]["mcap-ros2-support read+decode (1 process)"] / saved["wall_s"][local])
+    assert saved["subprocess_runs"]["local"]["tree_cpu"] > 0
