@@ -36,6 +36,7 @@ the machine's load does not change: the ceiling's CPU per bag over the command's
 from __future__ import annotations
 
 import argparse
+import contextlib
 import csv
 import json
 import os
@@ -172,6 +173,39 @@ def timed(fn, *args) -> tuple[float, float, object]:
 
 
 # --- ordirl ingest ---------------------------------------------------------------------------
+def main_cpu() -> float:
+    """CPU seconds of this process alone (its threads; not its children)."""
+    me = resource.getrusage(resource.RUSAGE_SELF)
+    return me.ru_utime + me.ru_stime
+
+
+@contextlib.contextmanager
+def timed_map():
+    """Times the engine's map inside the command (``ingest.stage.map_files``, wrapped, not
+    replaced): yields a dict that receives ``map_wall_s`` and ``map_main_cpu_s`` (this process's
+    CPU during the map: receiving the results), so that the command's wall splits into the map
+    and the main process's serial work before and after it (discovery, labels; fit, table,
+    write)."""
+    from ordirl_batch.ingest import stage
+
+    out: dict[str, float] = {}
+    inner = stage.map_files
+
+    def wrapped(*a, **k):
+        c0, t0 = main_cpu(), time.perf_counter()
+        try:
+            return inner(*a, **k)
+        finally:
+            out["map_wall_s"] = time.perf_counter() - t0
+            out["map_main_cpu_s"] = main_cpu() - c0
+
+    stage.map_files = wrapped
+    try:
+        yield out
+    finally:
+        stage.map_files = inner
+
+
 def ingest_in_process(logs: Path, labels: Path, campaign: Path, *args: str) -> tuple[float, str]:
     """The whole ``ordirl ingest`` command in this process: ``(wall s, its output)``."""
     t0 = time.perf_counter()
@@ -411,10 +445,12 @@ def main(argv: list[str] | None = None) -> None:
     ray_cost: dict[str, tuple[float, float]] = {}
     try:
         key_local = f"ordirl ingest --engine local --workers {args.workers}"
-        c0 = cpu_now()
-        times[key_local], _ = ingest_in_process(logs, labels, work / "local", "--workers",
-                                                str(args.workers))
+        c0, m0 = cpu_now(), main_cpu()
+        with timed_map() as phases:
+            times[key_local], _ = ingest_in_process(logs, labels, work / "local", "--workers",
+                                                    str(args.workers))
         cpus[key_local] = cpu_now() - c0
+        phases["main_cpu_s"] = main_cpu() - m0
         if not args.no_ray:
             key = "ordirl ingest --engine ray (starts a local Ray)"
             times[key], out = ingest_in_process(logs, labels, work / "ray", "--engine", "ray")
@@ -462,6 +498,12 @@ def main(argv: list[str] | None = None) -> None:
           f"{args.workers}-process ceiling (like with like: {args.workers} processes each; "
           f"target >= 0.5); CPU {cpus[key_c1] / cpus[key_local]:.2f}x the ceiling's CPU "
           f"(CPU s the ceiling needs per CPU s the command needs: independent of the load)")
+    print(f"local ingest's {t_local:.2f} s of wall: the map (workers reading; this process "
+          f"receiving) {phases['map_wall_s']:.2f} s, this process's serial work before and after "
+          f"it (discovery, labels; fit, table, write) {t_local - phases['map_wall_s']:.2f} s; "
+          f"this process's CPU {phases['main_cpu_s']:.2f} s = "
+          f"{phases['main_cpu_s'] / n * 1e3:.3f} ms an episode (during the map "
+          f"{phases['map_main_cpu_s']:.2f} s)")
     print(f"CPU per bag: ceiling {cpus[key_c1] / n * 1e3:.3f} ms, ordirl ingest (command, all "
           f"processes) {cpus[key_local] / n * 1e3:.3f} ms, mcap-ros2-support "
           f"{cpus[key_base] / n * 1e3:.3f} ms")
@@ -516,7 +558,7 @@ def main(argv: list[str] | None = None) -> None:
                      "mb_decompressed": raw_bytes / 1e6, "joints": len(JOINTS), "rate_hz": RATE,
                      "duration_s": DURATION},
             "cpus": os.cpu_count(), "load_before": load0, "load_after": load1,
-            "workers": args.workers, "wall_s": times, "cpu_s": cpus,
+            "workers": args.workers, "wall_s": times, "cpu_s": cpus, "local_phases": phases,
             "x_baseline": {k: t_base / t for k, t in times.items()},
             "x_ceiling_1": {k: t_c1 / t for k, t in times.items()},
             "x_ceiling_n": {k: t_c2 / t for k, t in times.items()},

@@ -21,19 +21,26 @@ RATE_FACTOR = 2.0
 MIN_FOR_RATE = 3
 
 
+def motion_span(Y: np.ndarray) -> np.ndarray:
+    """The largest channel range of each aligned episode ``Y (N, T, d)``, ``(N,)``."""
+    return (Y.max(axis=1) - Y.min(axis=1)).max(axis=1)
+
+
 def relative_error(Y: np.ndarray, W: np.ndarray, n_basis: int,
-                   Y_hat: np.ndarray | None = None) -> np.ndarray:
+                   Y_hat: np.ndarray | None = None,
+                   span: np.ndarray | None = None) -> np.ndarray:
     """Worst channel's reconstruction RMSE over the motion's range, per episode, ``(N,)``.
 
     Args:
         Y: aligned episodes ``(N, T, d)``; W: their weights ``(N, d * n_basis)``.
         Y_hat: ``promp.trajectory`` of ``W`` on ``Y``'s phase grid, when the caller has it.
+        span: :func:`motion_span` of ``Y``, when the caller has it.
     """
     Y = np.asarray(Y, dtype=np.float64)
     if Y_hat is None:
         Y_hat = promp.trajectory(W, n_basis, Y.shape[2], phase=promp.phase_grid(Y.shape[1]))
     rmse = np.sqrt(np.mean((Y_hat - Y) ** 2, axis=1))  # (N, d)
-    span = (Y.max(axis=1) - Y.min(axis=1)).max(axis=1)  # (N,)
+    span = motion_span(Y) if span is None else span  # (N,)
     return rmse.max(axis=1) / np.maximum(span, 1e-12)
 
 
@@ -55,8 +62,8 @@ def fit_warnings(ids: Sequence[str], sources: Sequence[str], Y: np.ndarray, W: n
     motion spans less than ``min_span`` (still ones, kept on purpose) are not judged.
     ``Y_hat``: the fit's trajectories, when the caller has them (see :func:`relative_error`)."""
     out = []
-    rel = relative_error(Y, W, n_basis, Y_hat)
-    span = (Y.max(axis=1) - Y.min(axis=1)).max(axis=1)
+    span = motion_span(Y)
+    rel = relative_error(Y, W, n_basis, Y_hat, span)
     for k in np.flatnonzero((rel > REL_RMSE_WARN) & (span >= min_span)):
         head = (f"{sources[k]}: episode {ids[k]!r}: the ProMP fit with {n_basis} basis "
                 f"functions misses the motion (worst channel's RMSE is {rel[k]:.0%} of its "
