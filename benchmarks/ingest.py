@@ -398,6 +398,12 @@ def isolated_costs(files: list[Path]) -> dict[str, float]:
     return per_bag_ms(steps, len(files))
 
 
+def median_run(runs: list[tuple]) -> tuple:
+    """The run (a tuple whose first item is its wall time) of median wall time (the lower
+    middle one for an even count)."""
+    return sorted(runs, key=lambda r: r[0])[(len(runs) - 1) // 2]
+
+
 def same_results(a: Path, b: Path) -> bool:
 
     return (Campaign(a).read_dataset().equals(Campaign(b).read_dataset())
@@ -414,6 +420,9 @@ def main(argv: list[str] | None = None) -> None:
                     default=Path(tempfile.gettempdir()) / "ordirl-bench-ingest")
     ap.add_argument("--quick", action="store_true", help="40 bags (smoke run)")
     ap.add_argument("--no-ray", action="store_true", help="skip the Ray engine")
+    ap.add_argument("--repeat", type=int, default=3,
+                    help="runs of the in-process local and --ray-address ingests; the median "
+                         "wall is reported (1 with --quick)")
     ap.add_argument("--out", type=Path, default=None,
                     help="folder for ingest.json (default: benchmarks/results, none with --quick)")
     args = ap.parse_args(argv)
@@ -443,14 +452,23 @@ def main(argv: list[str] | None = None) -> None:
     same = {}
     rss = {}
     ray_cost: dict[str, tuple[float, float]] = {}
+    runs: dict[str, list[float]] = {}  # wall s of every repeat
+    repeat = 1 if args.quick else args.repeat
     try:
         key_local = f"ordirl ingest --engine local --workers {args.workers}"
-        c0, m0 = cpu_now(), main_cpu()
-        with timed_map() as phases:
-            times[key_local], _ = ingest_in_process(logs, labels, work / "local", "--workers",
-                                                    str(args.workers))
-        cpus[key_local] = cpu_now() - c0
-        phases["main_cpu_s"] = main_cpu() - m0
+        local_runs = []  # (wall, CPU, phases) of each repeat; the median wall's is reported
+        for r in range(repeat):
+            c0, m0 = cpu_now(), main_cpu()
+            with timed_map() as phases:
+                t, _ = ingest_in_process(logs, labels, work / f"local{r}", "--workers",
+                                         str(args.workers))
+            phases["main_cpu_s"] = main_cpu() - m0
+            local_runs.append((t, cpu_now() - c0, phases))
+            if r:
+                same[f"local (repeat {r})"] = same_results(work / "local0", work / f"local{r}")
+        shutil.move(work / "local0", work / "local")
+        times[key_local], cpus[key_local], phases = median_run(local_runs)
+        runs[key_local] = [x[0] for x in local_runs]
         if not args.no_ray:
             key = "ordirl ingest --engine ray (starts a local Ray)"
             times[key], out = ingest_in_process(logs, labels, work / "ray", "--engine", "ray")
@@ -461,17 +479,23 @@ def main(argv: list[str] | None = None) -> None:
             # A Ray 2.60 started by ray.init() uses token authentication; a driver given its
             # address sends Ray's token only when told to (Ray reads the token itself).
             os.environ["RAY_AUTH_MODE"] = auth or "token"
+            key = "ordirl ingest --engine ray --ray-address (Ray running)"
+            addr_runs = []
             try:
-                key = "ordirl ingest --engine ray --ray-address (Ray running)"
-                times[key], out = ingest_in_process(logs, labels, work / "ray_addr", "--engine",
-                                                    "ray", "--ray-address", address)
-                ray_cost[key] = ray_costs(out)
+                for r in range(repeat):
+                    t, out = ingest_in_process(logs, labels, work / f"ray_addr{r}", "--engine",
+                                               "ray", "--ray-address", address)
+                    addr_runs.append((t, ray_costs(out)))
             finally:
                 if auth is None:
                     del os.environ["RAY_AUTH_MODE"]
                 cluster.stdin.close()
                 cluster.wait(60)
-            same["ray --ray-address"] = same_results(work / "local", work / "ray_addr")
+            times[key], ray_cost[key] = median_run(addr_runs)
+            runs[key] = [x[0] for x in addr_runs]
+            for r in range(repeat):
+                same["ray --ray-address" + (f" (repeat {r})" if r else "")] = same_results(
+                    work / "local", work / f"ray_addr{r}")
         rss["local"] = ingest_subprocess(logs, labels, work / "rss_local", "--workers",
                                          str(args.workers))
         same["local (subprocess)"] = same_results(work / "local", work / "rss_local")
@@ -498,6 +522,9 @@ def main(argv: list[str] | None = None) -> None:
           f"{args.workers}-process ceiling (like with like: {args.workers} processes each; "
           f"target >= 0.5); CPU {cpus[key_c1] / cpus[key_local]:.2f}x the ceiling's CPU "
           f"(CPU s the ceiling needs per CPU s the command needs: independent of the load)")
+    for name, walls in runs.items():
+        print(f"{name}: {len(walls)} run(s), wall s {', '.join(f'{w:.2f}' for w in walls)} "
+              "(the median is in the table)")
     print(f"local ingest's {t_local:.2f} s of wall: the map (workers reading; this process "
           f"receiving) {phases['map_wall_s']:.2f} s, this process's serial work before and after "
           f"it (discovery, labels; fit, table, write) {t_local - phases['map_wall_s']:.2f} s; "
@@ -559,6 +586,7 @@ def main(argv: list[str] | None = None) -> None:
                      "duration_s": DURATION},
             "cpus": os.cpu_count(), "load_before": load0, "load_after": load1,
             "workers": args.workers, "wall_s": times, "cpu_s": cpus, "local_phases": phases,
+            "repeats_wall_s": runs,
             "x_baseline": {k: t_base / t for k, t in times.items()},
             "x_ceiling_1": {k: t_c1 / t for k, t in times.items()},
             "x_ceiling_n": {k: t_c2 / t for k, t in times.items()},
