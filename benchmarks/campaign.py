@@ -70,21 +70,23 @@ def _ingest_config(family):
 def _propose(campaign: Path, mode: str, seed: int, iteration: int, quick: bool) -> list[Path]:
     from ordirl_batch.acquisition.top_tier import TopTierOptions
     from ordirl_batch.acquisition.ucb import UcbOptions
-    from ordirl_batch.propose.config import DEFAULT_LAMBDA, ProposeConfig
+    from ordirl_batch.propose.config import DEFAULT_EXPLORE, DEFAULT_LAMBDA, ProposeConfig
     from ordirl_batch.propose.stage import propose
 
     ucb = UcbOptions(n_candidates=256, n_starts=1, maxiter=10) if quick else UcbOptions()
-    # Tuning variants: "top:separation=0.2;saturation=0.9;landing=0", "explore:lambda=0.3".
+    # Tuning variants: "top:separation=0.2;saturation=0.9;landing=0", "explore:lambda=0.3", "explore:rule=bald".
     mode, _, opts = mode.partition(":")
     kw = dict(item.split("=") for item in opts.split(";") if item)
     lambda_ = float(kw.pop("lambda", DEFAULT_LAMBDA))
+    explore = kw.pop("rule", DEFAULT_EXPLORE)
     flags = ("landing", "novel")
-    ints = ("n_candidates", "n_mixtures", "k_min")
+    ints = ("n_candidates", "n_mixtures", "k_min", "best_mixtures")
     kw = {k: v if k == "criterion" else int(v) if k in ints else bool(int(v))
           if k in flags else None if v == "none" else float(v) for k, v in kw.items()}
     top = TopTierOptions(**kw)
     report = propose(campaign, ProposeConfig(mode=mode, n=BATCH, seed=seed * 1000 + iteration,
-                                             progress=False, ucb=ucb, top=top, lambda_=lambda_))
+                                             progress=False, ucb=ucb, top=top, lambda_=lambda_,
+                                             explore=explore))
     return sorted(report.directory.glob("*.mcap"))
 
 

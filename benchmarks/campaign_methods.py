@@ -19,6 +19,8 @@ campaign's dataset and saved model.
 
 from __future__ import annotations
 
+import contextlib
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -103,15 +105,34 @@ def qeubo_weights(campaign_dir: Path, n: int, seed: int, quick: bool = False) ->
 
     fitted, box, Z, y = _latent(campaign_dir)
     keep = y >= 0
-    peer = PairwisePeer(seed).fit(Z[keep], y[keep])
-    torch.manual_seed(seed)
-    acq = qExpectedUtilityOfBestOption(
-        pref_model=peer.model_,
-        sampler=SobolQMCNormalSampler(torch.Size([64 if quick else 256]), seed=seed))
-    bounds = torch.as_tensor(np.stack([box.lower, box.upper]))
-    X, _ = optimize_acqf(acq, bounds=bounds, q=n, num_restarts=1 if quick else 2,
-                         raw_samples=32 if quick else 128, options={"maxiter": 20 if quick else 50})
+    with _numpy_global_seed(seed):
+        peer = PairwisePeer(seed).fit(Z[keep], y[keep])
+        torch.manual_seed(seed)
+        acq = qExpectedUtilityOfBestOption(
+            pref_model=peer.model_,
+            sampler=SobolQMCNormalSampler(torch.Size([64 if quick else 256]), seed=seed))
+        bounds = torch.as_tensor(np.stack([box.lower, box.upper]))
+        X, _ = optimize_acqf(acq, bounds=bounds, q=n, num_restarts=1 if quick else 2,
+                             raw_samples=32 if quick else 128,
+                             options={"maxiter": 20 if quick else 50, "seed": seed})
     return fitted.decode(X.detach().numpy())[0]
+
+
+@contextlib.contextmanager
+def _numpy_global_seed(seed: int) -> Iterator[None]:
+    """Seed numpy's global generator inside the block, then restore it. BoTorch's
+    ``PairwiseGP`` starts each search for its utility's MAP (``_update``, at every evidence
+    evaluation of the fit and at the first posterior) from the win counts plus
+    ``0.05 * np.random.standard_normal``: numpy's global generator, which ``torch.manual_seed``
+    does not seed. Unseeded, two fits of the same pairs differed by ~1e-7 in the
+    hyperparameters, and ``optimize_acqf`` can turn that into another local optimum (session 2:
+    one batch of one seed moved by 1.1 between two runs)."""
+    state = np.random.get_state()
+    np.random.seed(seed % (1 << 32))
+    try:
+        yield
+    finally:
+        np.random.set_state(state)
 
 
 def baseline_batch(method: str, campaign_dir: Path, n: int, seed: int, iteration: int,

@@ -44,3 +44,8 @@ DEFAULT_BATCH_SIZE = 5  # Sec. IV-C: batches of 5
 EXPLOIT_KAPPA = 2.0  # Sec. III-A
 KAPPA_CAP = 10.0  # Eq. (8)
 DEFAULT_LAMBDA = 0.1  # Eq. (8): interval width, share of the search box span (--lambda)
+# How --mode explore chooses (--explore-rule; acquisition/information.py): eq8, the paper's UCB
+# with the variable kappa of Eq. (8); bald, the mutual information of the tier label and the
+# latent reward; variance, the latent variance. The default is chosen in propose/config.py.
+EXPLORE_RULES = ("eq8", "bald", "variance")
+DEFAULT_EXPLORE = "eq8"

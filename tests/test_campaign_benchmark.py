@@ -41,3 +41,19 @@ def test_campaign_benchmark_quick_run(tmp_path):
     mean, half = saved["summary"]["elite"]["batch_mean"][0]
     assert mean == run["methods"]["elite"]["rows"][0]["batch_mean"] and half == 0.0
     assert saved["targets"]["default"] == "top"
+
+
+def test_qeubo_batch_is_the_same_for_a_seed_whatever_numpys_global_state(fresh_campaign):
+    """BoTorch's PairwiseGP perturbs its MAP search's start with numpy's global generator; the
+    baseline seeds it (and restores it), so one seed gives one batch."""
+    from benchmarks.campaign_methods import qeubo_weights
+
+    np.random.seed(1)
+    a = qeubo_weights(fresh_campaign, 3, seed=7, quick=True)
+    after = np.random.get_state()[1].copy()
+    np.random.seed(2)
+    np.random.standard_normal(10)
+    b = qeubo_weights(fresh_campaign, 3, seed=7, quick=True)
+    np.testing.assert_array_equal(a, b)
+    np.random.seed(1)
+    np.testing.assert_array_equal(after, np.random.get_state()[1])  # the caller's state is back

@@ -146,6 +146,14 @@ def test_bad_options_are_one_line_errors(loop, tmp_path):
     assert "greedy" in res.stderr
     res = run("propose", "--campaign", root, "--lambda", "0.3", code=2)
     assert "--lambda" in res.stderr
+    res = run("propose", "--campaign", root, "--explore-rule", "bald", code=2)
+    assert "--explore-rule" in res.stderr and res.stderr.count("\n") == 1
+    res = run("propose", "--campaign", root, "--mode", "explore", "--explore-rule", "greedy",
+              code=2)
+    assert "greedy" in res.stderr
+    res = run("propose", "--campaign", root, "--mode", "explore", "--explore-rule", "bald",
+              "--lambda", "0.3", code=2)
+    assert "eq8" in res.stderr
     res = run("propose", "--campaign", root, "--urdf", tmp_path / "none.urdf", code=2)
     assert "none.urdf" in res.stderr
     res = run("propose", "--campaign", tmp_path / "missing", code=2)

@@ -187,3 +187,23 @@ def test_each_proposal_is_written_once_the_mcap_record_manifest_entry_and_report
             rec.mu, rec.sigma, rec.kappa, rec.ucb, rec.clipped, rec.p_top)
         assert entry["preflight"] == p.preflight.to_json()
         assert entry["preflight"]["episode_id"] == rec.episode_id
+
+
+@pytest.mark.parametrize("rule", ["eq8", "bald"])
+def test_explore_rule_is_recorded_and_bald_picks_are_the_information_batch(fresh_campaign, rule):
+    from ordirl_batch.acquisition.box import SearchBox
+    from ordirl_batch.acquisition.information import select_information_batch
+    from ordirl_batch.model.stage import load_model
+
+    fitted = load_model(fresh_campaign)
+    config = ProposeConfig(mode="explore", explore=rule, seed=4, **FAST)
+    report = propose(fresh_campaign, config)
+    batch = json.loads((report.directory / "manifest.json").read_text())
+    assert batch["mode"] == "explore" and batch["explore_rule"] == rule
+    assert (batch["lambda"] is None) == (rule != "eq8")
+    if rule == "bald":
+        want = select_information_batch(fitted.reward, SearchBox.from_points(fitted.Z), 3,
+                                        rule="bald", seed=4, options=config.ucb)
+        np.testing.assert_allclose(np.array([p.z for p in report.proposals]), want.Z)
+    with pytest.raises(Exception, match="explore rule"):
+        ProposeConfig(mode="explore", explore="greedy")

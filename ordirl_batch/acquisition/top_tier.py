@@ -76,7 +76,9 @@ class TopTierOptions:
     candidate where its execution lands (``propose._select_top``), not where it is; ``novel``:
     keep the batch apart from the episodes already executed too (mode ``top``; ``best`` may
     name an executed one); ``k_min``: the elites are the best tier's episodes topped up to
-    ``k_min`` by the model's mean (``mixtures.elite_indices``)."""
+    ``k_min`` by the model's mean (``mixtures.elite_indices``); ``best_mixtures``: when the best
+    tier holds fewer than ``k_min`` episodes, that many more mixtures of the best tier's episodes
+    alone (elite mixing's own candidates) beside the topped-up ones."""
 
     n_candidates: int = DEFAULT_REGION_CANDIDATES
     radius: float = DEFAULT_RADIUS
@@ -87,12 +89,13 @@ class TopTierOptions:
     landing: bool = True
     novel: bool = DEFAULT_NOVEL
     k_min: int = DEFAULT_K_MIN
+    best_mixtures: int = 0
 
     def __post_init__(self) -> None:
         if self.criterion not in CRITERIA:
             raise InputDataError(f"criterion must be one of {CRITERIA}, got {self.criterion!r}")
         if (self.n_candidates < 0 or not self.radius > 0 or not self.separation >= 0
-                or self.n_mixtures < 0 or self.k_min < 1
+                or self.n_mixtures < 0 or self.k_min < 1 or self.best_mixtures < 0
                 or (self.saturation is not None and not 0 < self.saturation <= 1)):
             raise InputDataError(f"bad top-tier options: n_candidates={self.n_candidates}, "
                                  f"radius={self.radius}, separation={self.separation}, "

@@ -8,7 +8,7 @@ from typing import Annotated
 import typer
 
 from ordirl_batch.cli.common import WAIT_DEFAULT, Wait, handles_errors, out
-from ordirl_batch.constants import DEFAULT_LAMBDA
+from ordirl_batch.constants import DEFAULT_EXPLORE, DEFAULT_LAMBDA, EXPLORE_RULES
 
 CampaignDir = Annotated[Path, typer.Option("--campaign", help="Campaign directory.")]
 Mode = Annotated[str, typer.Option(
@@ -22,6 +22,11 @@ MODE_HELP_DEFAULT = "top"  # = propose.config.DEFAULT_MODE (not imported: --help
 Lambda = Annotated[float | None, typer.Option(
     "--lambda", help="Eq. 8 interval width, share of the search box span (explore only; "
                      f"default {DEFAULT_LAMBDA}).")]
+ExploreRule = Annotated[str | None, typer.Option(
+    "--explore-rule", help="How --mode explore chooses: bald, the points whose tier label tells "
+                           "the reward model most (mutual information of label and reward); "
+                           "variance, the most uncertain reward; eq8, the paper's UCB with the "
+                           f"variable kappa of Eq. 8 (default {DEFAULT_EXPLORE}).")]
 N = Annotated[int, typer.Option("--n", help="Proposals in the batch.")]
 Seed = Annotated[int, typer.Option("--seed", help="Random seed (same seed, same batch).")]
 Urdf = Annotated[Path | None, typer.Option(
@@ -52,7 +57,8 @@ START_TOLERANCE_HELP_DEFAULT = 0.05  # = propose.preflight.DEFAULT_START_TOLERAN
 
 @handles_errors
 def propose_command(campaign: CampaignDir = Path("campaign"), mode: Mode = MODE_HELP_DEFAULT,
-                    kappa: Kappa = None, lambda_: Lambda = None, n: N = 5, seed: Seed = 0,
+                    kappa: Kappa = None, lambda_: Lambda = None,
+                    explore_rule: ExploreRule = None, n: N = 5, seed: Seed = 0,
                     urdf: Urdf = None, controller_topic: ControllerTopic = None,
                     strict_limits: StrictLimits = False, max_velocity: MaxVelocity = None,
                     max_acceleration: MaxAcceleration = None,
@@ -75,6 +81,16 @@ def propose_command(campaign: CampaignDir = Path("campaign"), mode: Mode = MODE_
     if lambda_ is not None and mode != "explore":
         raise InputDataError(f"--lambda {lambda_} applies to --mode explore only "
                              f"(the variable kappa of Eq. 8), not --mode {mode}")
+    if explore_rule is not None and mode != "explore":
+        raise InputDataError(f"--explore-rule {explore_rule} applies to --mode explore only, "
+                             f"not --mode {mode}")
+    rule = DEFAULT_EXPLORE if explore_rule is None else explore_rule
+    if rule not in EXPLORE_RULES:
+        raise InputDataError(f"--explore-rule must be one of {', '.join(EXPLORE_RULES)}, "
+                             f"got {rule!r}")
+    if lambda_ is not None and rule != "eq8":
+        raise InputDataError(f"--lambda {lambda_} is the interval width of Eq. 8: it goes with "
+                             f"--explore-rule eq8, not {rule}")
     limits = LimitOptions(max_velocity=parse_values(max_velocity or [], "--max-velocity"),
                           max_acceleration=parse_values(max_acceleration or [],
                                                         "--max-acceleration"),
@@ -82,7 +98,7 @@ def propose_command(campaign: CampaignDir = Path("campaign"), mode: Mode = MODE_
                           demo_margin=demo_margin)
     execution = ExecutionOptions(controller_topics=tuple(controller_topic or ()), limits=limits,
                                  strict=strict_limits, start_tolerance=start_tolerance)
-    config = ProposeConfig(mode=mode, kappa=kappa,
+    config = ProposeConfig(mode=mode, kappa=kappa, explore=rule,
                            lambda_=DEFAULT_LAMBDA if lambda_ is None else lambda_, n=n,
                            seed=seed, urdf=urdf, execution=execution)
     report = propose(campaign, config, wait=wait)

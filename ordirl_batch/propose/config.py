@@ -10,7 +10,13 @@ import numpy as np
 from ordirl_batch.acquisition.box import DEFAULT_MARGIN
 from ordirl_batch.acquisition.top_tier import TopTierOptions
 from ordirl_batch.acquisition.ucb import UcbOptions
-from ordirl_batch.constants import DEFAULT_BATCH_SIZE, DEFAULT_LAMBDA, EXPLOIT_KAPPA
+from ordirl_batch.constants import (
+    DEFAULT_BATCH_SIZE,
+    DEFAULT_EXPLORE,
+    DEFAULT_LAMBDA,
+    EXPLOIT_KAPPA,
+    EXPLORE_RULES,
+)
 from ordirl_batch.errors import InputDataError
 from ordirl_batch.propose.motion import ExecutionOptions
 from ordirl_batch.propose.record import Proposal
@@ -25,6 +31,7 @@ from ordirl_batch.propose.record import Proposal
 # for ``--n 1``, the one trajectory the model believes best, after a campaign.
 MODES = ("exploit", "explore", "top", "best")
 UCB_MODES = ("exploit", "explore")
+# How mode explore chooses: ordirl_batch.constants.EXPLORE_RULES, default DEFAULT_EXPLORE.
 # The default: the best-measured mode of the campaign benchmark (benchmarks/campaign.py), chosen
 # on its tuning seeds (session 1: 100-101, top against exploit / explore; session 2: 100-103,
 # top's candidates, acquisition/top_tier.py) and reported on seeds 0-9 (benchmarks/RESULTS.md,
@@ -42,6 +49,7 @@ class ProposeConfig:
             probability of the top tier in the trust region of the best episodes) or ``"best"``
             (the same, for the one trajectory the model believes best).
         kappa: a fixed kappa (``--kappa K``); not allowed with ``mode="explore"``.
+        explore: how mode explore chooses, one of ``EXPLORE_RULES`` (``eq8``: the paper's).
         lambda_: Eq. (8) interval width, share of the box span, in ``(0, 1]``.
         n: batch size (Sec. IV-C: 5).
         seed: seeds the maximiser (same seed, same batch).
@@ -56,6 +64,7 @@ class ProposeConfig:
 
     mode: str = DEFAULT_MODE
     kappa: float | None = None
+    explore: str = DEFAULT_EXPLORE
     lambda_: float = DEFAULT_LAMBDA
     n: int = DEFAULT_BATCH_SIZE
     seed: int = 0
@@ -69,6 +78,9 @@ class ProposeConfig:
     def __post_init__(self) -> None:
         if self.mode not in MODES:
             raise InputDataError(f"mode must be one of {MODES}, got {self.mode!r}")
+        if self.explore not in EXPLORE_RULES:
+            raise InputDataError(f"explore rule must be one of {EXPLORE_RULES}, "
+                                 f"got {self.explore!r}")
         if self.kappa is not None:
             if self.mode != "exploit":
                 raise InputDataError(f"--kappa sets a fixed kappa of UCB; it goes with --mode "

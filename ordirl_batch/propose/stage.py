@@ -17,6 +17,7 @@ import numpy as np
 
 from ordirl_batch.acquisition.batch import BatchPick, select_batch
 from ordirl_batch.acquisition.box import SearchBox
+from ordirl_batch.acquisition.information import select_information_batch
 from ordirl_batch.acquisition.kappa import FixedKappa, KappaRule, VariableKappa
 from ordirl_batch.acquisition.mixtures import elite_mixtures
 from ordirl_batch.acquisition.top_tier import p_top
@@ -85,7 +86,11 @@ def propose(campaign_dir: str | Path, config: ProposeConfig | None = None) -> Pr
         raise CampaignError(f"episode ids {clash} are already in the dataset",
                             campaign.dataset_path)
 
-    if config.mode in UCB_MODES:
+    if config.mode == "explore" and config.explore != "eq8":
+        batch = select_information_batch(fitted.reward, box, config.n, rule=config.explore,
+                                          seed=config.seed, options=config.ucb)
+        region = None
+    elif config.mode in UCB_MODES:
         batch = _select(fitted.reward, box, _kappa_rule(config, Z[y >= 0], box), config)
         region = None
     else:
@@ -93,7 +98,7 @@ def propose(campaign_dir: str | Path, config: ProposeConfig | None = None) -> Pr
                                               manifest)
     # Every proposal's probability of the top tier, under the fitted model (no believed labels).
     top = p_top(fitted.reward, batch.Z)
-    lambda_ = config.lambda_ if config.mode == "explore" else None
+    lambda_ = config.lambda_ if config.mode == "explore" and config.explore == "eq8" else None
     if region is None:
         decoded = decode_latent(batch.Z, fitted.decode, manifest.n_basis, manifest.n_dofs,
                                 timing, limits)
@@ -121,6 +126,7 @@ def propose(campaign_dir: str | Path, config: ProposeConfig | None = None) -> Pr
         "created_utc": datetime.now(UTC).isoformat(timespec="seconds"),
         "mode": mode, "kappa": config.fixed_kappa,
         "lambda": lambda_,
+        "explore_rule": config.explore if mode == "explore" else None,
         "n": config.n, "seed": config.seed, "model_hash": fitted.model_hash,
         "latent_dim": int(Z.shape[1]),
         "search_box": box.to_dict() | {"margin": config.margin},
@@ -168,6 +174,9 @@ def _select_top(fitted: Any, df: Any, box: SearchBox, config: ProposeConfig, tim
     mu, _ = fitted.reward.predict(Z[lab])
     rng = np.random.default_rng([config.seed, 10])
     W_mix = elite_mixtures(W[lab], y[lab], mu, config.top.n_mixtures, rng, config.top.k_min)
+    if config.top.best_mixtures and np.sum(y[lab] == y[lab].max()) < config.top.k_min:
+        W_mix = np.vstack([W_mix, elite_mixtures(W[lab], y[lab], mu, config.top.best_mixtures,
+                                                 rng, 1)])
     Z_region, region = region_candidates(fitted.reward, box, Z[lab], y[lab], seed=config.seed,
                                          options=config.top)
     W_plan = np.vstack([W_mix, fitted.decode(Z_region)[0]])

@@ -1,0 +1,72 @@
+"""Explore by information (acquisition/information.py) on a fitted OrdinalGP."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.stats import norm
+
+from ordirl_batch.acquisition.information import (
+    label_information,
+    select_information_batch,
+    tier_probabilities,
+)
+from ordirl_batch.acquisition.ucb import UcbOptions
+from ordirl_batch.errors import InputDataError
+
+OPTS = UcbOptions(n_candidates=256, min_separation=0.05)
+
+
+def test_tier_probabilities_are_the_cumulative_probit():
+    a, s = np.array([0.5, 1.5]), 0.3
+    f = np.array([-1.0, 0.7, 1.2, 4.0])
+    P = tier_probabilities(f, a, s)
+    assert P.shape == (4, 3)
+    np.testing.assert_allclose(P.sum(1), 1.0, atol=1e-15)
+    want = np.stack([norm.cdf((0.5 - f) / s), norm.cdf((1.5 - f) / s) - norm.cdf((0.5 - f) / s),
+                     norm.sf((1.5 - f) / s)], axis=1)
+    np.testing.assert_allclose(P, want, atol=1e-14)
+
+
+def test_bald_is_the_mutual_information_by_monte_carlo(bowl_model):
+    """H[p(o | z)] - E_f H[p(o | f)], with f sampled from the model's marginal, 2e5 draws."""
+    m = bowl_model
+    Z = np.array([[0.3, -0.2], [0.9, 0.9], [-0.2, 0.4], [0.0, -0.9]])
+    got = label_information(m.gp, Z, "bald")
+    mean, var = m.gp.predict(Z)
+    h = m.gp.hyperparameters
+    rng = np.random.default_rng(0)
+    f = mean[:, None] + np.sqrt(var)[:, None] * rng.standard_normal((len(Z), 200_000))
+    P = tier_probabilities(f, h["thresholds"], h["sigma"])
+    ent = lambda p: -np.sum(p * np.log(np.clip(p, 1e-300, None)), axis=-1)  # noqa: E731
+    want = ent(P.mean(1)) - ent(P).mean(1)
+    np.testing.assert_allclose(got, want, atol=5e-3)
+    # The marginal used by BALD is the model's own closed form.
+    np.testing.assert_allclose(P.mean(1), m.gp.predict_proba(Z), atol=5e-3)
+    assert np.all(got >= 0) and np.all(got <= np.log(3))
+    np.testing.assert_allclose(label_information(m.gp, Z, "variance"), var)
+    with pytest.raises(InputDataError, match="explore rule"):
+        label_information(m.gp, Z, "ucb")
+
+
+@pytest.mark.parametrize("rule", ["bald", "variance"])
+def test_information_batch_is_greedy_distinct_and_reproducible(bowl_model, rule):
+    m = bowl_model
+    a = select_information_batch(m.gp, m.box, 5, rule=rule, seed=3, options=OPTS)
+    b = select_information_batch(m.gp, m.box, 5, rule=rule, seed=3, options=OPTS)
+    np.testing.assert_array_equal(a.Z, b.Z)
+    assert a.Z.shape == (5, 2) and m.box.contains(a.Z).all()
+    U = m.box.to_unit(a.Z)
+    d = np.linalg.norm(U[:, None] - U[None], axis=2) + np.eye(5)
+    assert d.min() >= OPTS.min_separation
+    # The first pick maximises the criterion over the same Sobol points (nothing pending yet).
+    import torch
+
+    sobol = torch.quasirandom.SobolEngine(2, scramble=True, seed=3)
+    C = m.box.from_unit(sobol.draw(256, dtype=torch.float64).numpy())
+    score = label_information(m.gp, C, rule)
+    np.testing.assert_allclose(a.Z[0], C[np.argmax(score)])
+    assert a.picks[0].believed_tier == int(np.argmax(m.gp.predict_proba(a.Z[:1])[0]))
+    # The believer lowers the information at a pick once it is conditioned on.
+    cond = m.gp.condition_on(a.Z[:1], np.array([a.picks[0].believed_tier]))
+    assert label_information(cond, a.Z[:1], rule)[0] < score.max()
