@@ -74,11 +74,13 @@ def _propose(campaign: Path, mode: str, seed: int, iteration: int, quick: bool) 
     from ordirl_batch.propose.stage import propose
 
     ucb = UcbOptions(n_candidates=256, n_starts=1, maxiter=10) if quick else UcbOptions()
-    # Tuning variants: "top:separation=0.2;saturation=0.9;landing=0", "explore:lambda=0.3", "explore:rule=bald".
+    # Tuning variants: "top:separation=0.2;saturation=0.9;landing=0",
+    # "explore:rule=eq8;lambda=0.3", "explore:rule=bald;land=0".
     mode, _, opts = mode.partition(":")
     kw = dict(item.split("=") for item in opts.split(";") if item)
     lambda_ = float(kw.pop("lambda", DEFAULT_LAMBDA))
     explore = kw.pop("rule", DEFAULT_EXPLORE)
+    landing = bool(int(kw.pop("land", 1)))
     flags = ("landing", "novel")
     ints = ("n_candidates", "n_mixtures", "k_min", "best_mixtures")
     kw = {k: v if k == "criterion" else int(v) if k in ints else bool(int(v))
@@ -86,7 +88,7 @@ def _propose(campaign: Path, mode: str, seed: int, iteration: int, quick: bool) 
     top = TopTierOptions(**kw)
     report = propose(campaign, ProposeConfig(mode=mode, n=BATCH, seed=seed * 1000 + iteration,
                                              progress=False, ucb=ucb, top=top, lambda_=lambda_,
-                                             explore=explore))
+                                             explore=explore, landing=landing))
     return sorted(report.directory.glob("*.mcap"))
 
 

@@ -46,6 +46,10 @@ KAPPA_CAP = 10.0  # Eq. (8)
 DEFAULT_LAMBDA = 0.1  # Eq. (8): interval width, share of the search box span (--lambda)
 # How --mode explore chooses (--explore-rule; acquisition/information.py): eq8, the paper's UCB
 # with the variable kappa of Eq. (8); bald, the mutual information of the tier label and the
-# latent reward; variance, the latent variance. The default is chosen in propose/config.py.
-EXPLORE_RULES = ("eq8", "bald", "variance")
-DEFAULT_EXPLORE = "eq8"
+# latent reward; variance, the latent variance; maximin, the point farthest from every sample
+# (a space-filling design). The default: the only rule below random points on the reward
+# model's error (Fig. 4) in all three families of the campaign benchmark's tuning seeds (via
+# 100-109, projectile 100-111, fold 100-111), scored where the executions land; figures in
+# benchmarks/RESULTS.md, "Campaigns". eq8 stays reachable (--explore-rule eq8).
+EXPLORE_RULES = ("eq8", "bald", "variance", "maximin")
+DEFAULT_EXPLORE = "maximin"

@@ -70,3 +70,31 @@ def test_information_batch_is_greedy_distinct_and_reproducible(bowl_model, rule)
     # The believer lowers the information at a pick once it is conditioned on.
     cond = m.gp.condition_on(a.Z[:1], np.array([a.picks[0].believed_tier]))
     assert label_information(cond, a.Z[:1], rule)[0] < score.max()
+
+
+def test_maximin_fills_the_largest_hole_and_landing_moves_the_scoring(bowl_model):
+    import torch
+
+    m = bowl_model
+    sobol = torch.quasirandom.SobolEngine(2, scramble=True, seed=5)
+    U = sobol.draw(256, dtype=torch.float64).numpy()
+    C = m.box.from_unit(U)
+    # maximin: the first pick is the candidate farthest from the labelled points, the second the
+    # farthest from them and the first pick (unit-box coordinates), computed here directly.
+    a = select_information_batch(m.gp, m.box, 2, rule="maximin", seed=5, options=OPTS,
+                                 samples=m.X)
+    S = m.box.to_unit(m.X)
+    d = np.linalg.norm(U[:, None] - S[None], axis=2).min(1)
+    i = int(np.argmax(d))
+    np.testing.assert_allclose(a.Z[0], C[i])
+    d2 = np.minimum(d, np.linalg.norm(U - U[i], axis=1))
+    np.testing.assert_allclose(a.Z[1], C[int(np.argmax(d2))])
+    # landing: the criterion is taken where the candidates land (here: halfway to the box's
+    # middle), the pick is the candidate itself, its mu the model's at its landing point.
+    mid = (m.box.lower + m.box.upper) / 2
+    land = lambda Z: mid + 0.5 * (Z - mid)  # noqa: E731
+    b = select_information_batch(m.gp, m.box, 1, rule="bald", seed=5, options=OPTS,
+                                 landing=land)
+    j = int(np.argmax(label_information(m.gp, land(C), "bald")))
+    np.testing.assert_allclose(b.Z[0], C[j])
+    assert b.picks[0].mu == pytest.approx(float(m.gp.predict(land(C[j:j + 1]))[0][0]))

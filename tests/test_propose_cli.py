@@ -14,7 +14,7 @@ from ordirl_batch.campaign import Campaign
 from ordirl_batch.cli.main import app
 from ordirl_batch.constants import PROPOSAL_METADATA
 from ordirl_batch.io.mcap_reader import read_episode
-from ordirl_batch.propose.config import DEFAULT_LAMBDA
+from ordirl_batch.propose.config import DEFAULT_EXPLORE, DEFAULT_LAMBDA
 from ordirl_batch.propose.record import parse_proposal_record
 from ordirl_batch.schemas import validate
 
@@ -121,7 +121,8 @@ def test_second_batch_is_iteration_two_and_the_first_is_untouched(loop):
     assert names == ["it002_p00.mcap", "it002_p01.mcap", "it002_p02.mcap"]
     manifest = json.loads((it2 / "manifest.json").read_text())
     assert manifest["mode"] == "explore" and manifest["kappa"] is None
-    assert manifest["lambda"] == pytest.approx(DEFAULT_LAMBDA)
+    # The default explore rule (maximin) has no Eq. 8 interval.
+    assert manifest["explore_rule"] == DEFAULT_EXPLORE and manifest["lambda"] is None
     rec = parse_proposal_record(read_episode(it2 / names[0]).metadata[PROPOSAL_METADATA])
     assert rec.iteration == 2 and rec.mode == "explore"
     assert digest(camp.iteration_dir(1)) == loop["it1_digest"]

@@ -189,21 +189,34 @@ def test_each_proposal_is_written_once_the_mcap_record_manifest_entry_and_report
         assert entry["preflight"]["episode_id"] == rec.episode_id
 
 
-@pytest.mark.parametrize("rule", ["eq8", "bald"])
-def test_explore_rule_is_recorded_and_bald_picks_are_the_information_batch(fresh_campaign, rule):
+@pytest.mark.parametrize("rule", ["eq8", "maximin", "bald"])
+def test_explore_rule_is_recorded_and_its_picks_are_the_information_batch(fresh_campaign, rule):
     from ordirl_batch.acquisition.box import SearchBox
     from ordirl_batch.acquisition.information import select_information_batch
+    from ordirl_batch.constants import DEFAULT_EXPLORE
     from ordirl_batch.model.stage import load_model
+    from ordirl_batch.propose import limits as joint_limits
+    from ordirl_batch.propose.decode import timing_from_dataset
+    from ordirl_batch.propose.stage import LANDING_CANDIDATES, _landing
 
+    assert ProposeConfig().explore == DEFAULT_EXPLORE == "maximin"
+    camp = Campaign(fresh_campaign)
+    manifest, df = camp.read_manifest(), camp.read_dataset()
     fitted = load_model(fresh_campaign)
     config = ProposeConfig(mode="explore", explore=rule, seed=4, **FAST)
     report = propose(fresh_campaign, config)
     batch = json.loads((report.directory / "manifest.json").read_text())
     assert batch["mode"] == "explore" and batch["explore_rule"] == rule
     assert (batch["lambda"] is None) == (rule != "eq8")
-    if rule == "bald":
-        want = select_information_batch(fitted.reward, SearchBox.from_points(fitted.Z), 3,
-                                        rule="bald", seed=4, options=config.ucb)
+    if rule != "eq8":  # scored where the executions land, as the stage says
+        limits = joint_limits.resolve(manifest.channels, df, manifest.n_basis, None,
+                                      config.execution.limits)
+        timing = timing_from_dataset(df)
+        land = lambda C: _landing(fitted, fitted.decode(C)[0], manifest, timing, limits)  # noqa: E731
+        want = select_information_batch(
+            fitted.reward, SearchBox.from_points(fitted.Z), 3, rule=rule, seed=4,
+            options=config.ucb, samples=fitted.Z[np.asarray(fitted.y) >= 0], landing=land,
+            n_candidates=LANDING_CANDIDATES)
         np.testing.assert_allclose(np.array([p.z for p in report.proposals]), want.Z)
     with pytest.raises(Exception, match="explore rule"):
         ProposeConfig(mode="explore", explore="greedy")

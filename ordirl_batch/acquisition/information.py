@@ -1,28 +1,35 @@
-"""Explore by information: batches chosen to teach the reward model, not to score well.
+"""Explore to teach the reward model: batches chosen for the model's error, not for reward.
 
 Eq. (8)'s explore spends its samples where ``mu + kappa sigma`` is high, so it samples the good
 region more densely than the rest of the latent box; the model's error over the whole box (the
-Fig. 4 metric) then gains less than from uniform random points (``benchmarks/RESULTS.md``,
-"Campaigns"). Two information criteria for the ordinal model, both closed form under the
-predictive marginal ``f ~ N(mu(z), v(z))``:
+Fig. 4 metric) then gained less than from uniform random points (``benchmarks/RESULTS.md``,
+"Campaigns"). Three rules beside it, each scored where the candidate's execution will be
+labelled when ``landing`` is given (``propose``: decoded, clipped, fitted again, projected):
 
 * ``bald``: the mutual information between the tier label and the latent reward at ``z``
   (Houlsby et al. 2011, "Bayesian active learning by disagreement"),
-  ``I(o; f | z) = H[p(o | z)] - E_f H[p(o | f)]``, with ``p(o | f)`` the cumulative probit of
-  Eqs. (1)-(3) at the fitted thresholds and noise; the first term from ``predict_proba``, the
-  expectation by Gauss-Hermite quadrature. It is high where the model is unsure of ``f`` *and* a
-  label can tell (near a tier edge), low where ``f`` is far past the end tiers' edges (a label
-  there is certain whatever ``f`` is).
+  ``I(o; f | z) = H[p(o | z)] - E_f H[p(o | f)]`` under the predictive marginal
+  ``f ~ N(mu(z), v(z))``, with ``p(o | f)`` the cumulative probit of Eqs. (1)-(3) at the fitted
+  thresholds and noise; the first term from ``predict_proba``, the expectation by Gauss-Hermite
+  quadrature. High where the model is unsure of ``f`` *and* a label can tell (near a tier edge).
 * ``variance``: the latent variance ``v(z)`` alone (uncertainty sampling).
+* ``maximin``: the point farthest (unit-box coordinates) from every labelled sample and earlier
+  pick, a space-filling design (Johnson, Moore and Ylvisaker 1990): Eq. (8)'s density term on
+  its own, without the reward. For a stationary GP with fixed hyperparameters it approximates
+  the design of least integrated variance, i.e. of least expected error over the box.
 
 The batch is greedy as Algorithm 1's (``batch.select_batch``): after each pick the model is
-conditioned on it with its most probable tier (the believer, hyperparameters fixed), which lowers
-the information near the pick, and the picks keep ``min_separation`` (unit-box coordinates).
+conditioned on it with its most probable tier (the believer, hyperparameters fixed; not for
+``maximin``, whose score does not use the model), which lowers the information near the pick,
+and the picks keep ``min_separation`` (unit-box coordinates).
 Each pick is the best of a scrambled Sobol set of the search box (no gradient steps: the
-criteria are cheap and the latent spaces have 1-3 dimensions).
+criteria are cheap, the landing map is not differentiable, the latent spaces have 1-3
+dimensions).
 """
 
 from __future__ import annotations
+
+from collections.abc import Callable
 
 import numpy as np
 import torch
@@ -35,6 +42,7 @@ from ordirl_batch.constants import EXPLORE_RULES
 from ordirl_batch.errors import InputDataError
 
 RULES = tuple(r for r in EXPLORE_RULES if r != "eq8")  # eq8 is ucb.py's, with kappa.py
+MODEL_RULES = ("bald", "variance")  # scored by label_information
 N_NODES = 32  # Gauss-Hermite nodes of E_f H[p(o | f)]
 _TINY = 1e-300
 
@@ -47,7 +55,8 @@ def _entropy(P: np.ndarray) -> np.ndarray:
 
 def tier_probabilities(f: np.ndarray, thresholds: np.ndarray, sigma: float) -> np.ndarray:
     """``p(o = k | f)`` of Eqs. (1)-(3) at latent values ``f (...)``, shape ``(..., C)``:
-    ``Phi((a_k - f) / sigma) - Phi((a_{k-1} - f) / sigma)``, ``a_{-1} = -inf``, ``a_{C-1} = inf``."""
+    ``Phi((a_k - f) / sigma) - Phi((a_{k-1} - f) / sigma)``, ``a_{-1} = -inf``,
+    ``a_{C-1} = inf``."""
     a = np.concatenate([[-np.inf], np.asarray(thresholds, dtype=np.float64), [np.inf]])
     cdf = ndtr((a - np.asarray(f, dtype=np.float64)[..., None]) / sigma)
     return np.diff(cdf, axis=-1)
@@ -55,8 +64,8 @@ def tier_probabilities(f: np.ndarray, thresholds: np.ndarray, sigma: float) -> n
 
 def label_information(model, Z: np.ndarray, rule: str = "bald") -> np.ndarray:
     """The criterion ``rule`` at ``Z (m, q)``, shape ``(m,)`` (nats for ``bald``)."""
-    if rule not in RULES:
-        raise InputDataError(f"explore rule must be one of {RULES}, got {rule!r}")
+    if rule not in MODEL_RULES:
+        raise InputDataError(f"explore rule must be one of {MODEL_RULES}, got {rule!r}")
     Z = np.atleast_2d(np.asarray(Z, dtype=np.float64))
     mean, var = model.predict(Z)
     var = np.maximum(np.asarray(var, dtype=np.float64), 0.0)
@@ -72,35 +81,55 @@ def label_information(model, Z: np.ndarray, rule: str = "bald") -> np.ndarray:
 
 def select_information_batch(model, box: SearchBox, n: int, *, rule: str = "bald",
                              seed: int = 0, options: UcbOptions | None = None,
-                             believer_max_iter: int | None = None) -> BatchResult:
+                             believer_max_iter: int | None = None,
+                             samples: np.ndarray | None = None,
+                             landing: Callable[[np.ndarray], np.ndarray] | None = None,
+                             n_candidates: int | None = None) -> BatchResult:
     """``n`` picks maximising ``rule`` over Sobol points of ``box``, greedily with the believer.
 
-    Returns the batch; each pick's ``mu``, ``sigma`` are the (conditioned) model's at the pick,
-    ``kappa`` 0 and ``ucb`` the mean (no UCB is used), ``believed_tier`` the tier conditioned on.
+    ``landing`` maps candidate latent points ``(m, q)`` to where their executions will be
+    labelled ``(m, q)`` (``propose``: decoded, clipped, fitted again, projected); the criterion,
+    the separation and the believer's label are then taken there, not at the candidate (far
+    from the data the decoder reverts to the mean motion, whose label lands near the middle of
+    the box: a corner's information is not what its execution teaches). ``samples`` ``(N, q)``:
+    the labelled points (rule ``maximin``). ``n_candidates``: Sobol points (default
+    ``options.n_candidates``).
+
+    Returns the batch; each pick's ``z`` is the candidate (what is decoded), ``mu``, ``sigma``
+    the (conditioned) model's at its landing point, ``kappa`` 0 and ``ucb`` the mean (no UCB),
+    ``believed_tier`` the tier conditioned on.
     """
     if n < 1:
         raise InputDataError(f"batch size must be at least 1, got {n}")
     options = options or UcbOptions()
-    m = 1 << int(np.ceil(np.log2(max(options.n_candidates, 2))))
+    m = 1 << int(np.ceil(np.log2(max(n_candidates or options.n_candidates, 2))))
     sobol = torch.quasirandom.SobolEngine(box.dim, scramble=True, seed=int(seed) % (1 << 62))
-    U = sobol.draw(m, dtype=torch.float64).numpy()
-    C = box.from_unit(U)
+    C = box.from_unit(sobol.draw(m, dtype=torch.float64).numpy())
+    L = C if landing is None else np.asarray(landing(C), dtype=np.float64).reshape(C.shape)
+    U = box.to_unit(L)
     free = np.ones(m, dtype=bool)
+    taken = box.to_unit(np.zeros((0, box.dim)) if samples is None
+                        else np.atleast_2d(np.asarray(samples, dtype=np.float64)))
     picks: list[BatchPick] = []
     for s in range(n):
         if not free.any():
             raise InputDataError(f"no candidate is {options.min_separation} away from the "
                                  f"{s} pending points: lower min_separation")
-        score = label_information(model, C, rule)
+        if rule == "maximin":  # the farthest from every sample (unit-box coordinates)
+            score = (np.min(np.linalg.norm(U[:, None] - taken[None], axis=2), axis=1)
+                     if taken.shape[0] else np.zeros(m))
+        else:
+            score = label_information(model, L, rule)
         i = int(np.flatnonzero(free)[np.argmax(score[free])])
-        z = C[i:i + 1]
+        z = L[i:i + 1]
         mu, var = model.predict(z)
         tier = int(np.argmax(model.predict_proba(z)[0]))
         picks.append(BatchPick(index=s, z=C[i].copy(), mu=float(mu[0]),
                                sigma=float(np.sqrt(max(var[0], 0.0))), kappa=0.0,
                                ucb=float(mu[0]), believed_tier=tier))
         free &= np.linalg.norm(U - U[i], axis=1) >= options.min_separation
-        if s < n - 1:
+        taken = np.vstack([taken, U[i:i + 1]])
+        if s < n - 1 and rule != "maximin":  # maximin's score does not use the model
             model = model.condition_on(z, np.array([tier], dtype=np.int64),
                                        max_iter=believer_max_iter)
     return BatchResult(picks=tuple(picks), Z=np.stack([p.z for p in picks]))

@@ -23,10 +23,12 @@ Lambda = Annotated[float | None, typer.Option(
     "--lambda", help="Eq. 8 interval width, share of the search box span (explore only; "
                      f"default {DEFAULT_LAMBDA}).")]
 ExploreRule = Annotated[str | None, typer.Option(
-    "--explore-rule", help="How --mode explore chooses: bald, the points whose tier label tells "
-                           "the reward model most (mutual information of label and reward); "
-                           "variance, the most uncertain reward; eq8, the paper's UCB with the "
-                           f"variable kappa of Eq. 8 (default {DEFAULT_EXPLORE}).")]
+    "--explore-rule", help="How --mode explore chooses, each candidate scored where its "
+                           "execution lands: maximin, the points farthest from every labelled "
+                           "one (fills the latent space); bald, the points whose tier label tells "
+                           "the reward model most; variance, the most uncertain reward; eq8, the "
+                           "paper's UCB with the variable kappa of Eq. 8 "
+                           f"(default {DEFAULT_EXPLORE}).")]
 N = Annotated[int, typer.Option("--n", help="Proposals in the batch.")]
 Seed = Annotated[int, typer.Option("--seed", help="Random seed (same seed, same batch).")]
 Urdf = Annotated[Path | None, typer.Option(

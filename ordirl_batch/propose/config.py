@@ -50,6 +50,9 @@ class ProposeConfig:
             (the same, for the one trajectory the model believes best).
         kappa: a fixed kappa (``--kappa K``); not allowed with ``mode="explore"``.
         explore: how mode explore chooses, one of ``EXPLORE_RULES`` (``eq8``: the paper's).
+        landing: an explore rule other than eq8 scores each candidate where its execution
+            lands (``acquisition.information.select_information_batch``; chosen on the
+            campaign benchmark's tuning seeds, off only for comparison).
         lambda_: Eq. (8) interval width, share of the box span, in ``(0, 1]``.
         n: batch size (Sec. IV-C: 5).
         seed: seeds the maximiser (same seed, same batch).
@@ -65,6 +68,7 @@ class ProposeConfig:
     mode: str = DEFAULT_MODE
     kappa: float | None = None
     explore: str = DEFAULT_EXPLORE
+    landing: bool = True
     lambda_: float = DEFAULT_LAMBDA
     n: int = DEFAULT_BATCH_SIZE
     seed: int = 0

@@ -40,6 +40,8 @@ from ordirl_batch.propose.export import (
 )
 from ordirl_batch.propose.record import Proposal, ProposalRecord, episode_id
 
+LANDING_CANDIDATES = 256  # Sobol candidates of an explore rule scored where they land
+
 
 def _kappa_rule(config: ProposeConfig, Z_labelled: np.ndarray, box: SearchBox) -> KappaRule:
     if config.fixed_kappa is not None:
@@ -87,8 +89,14 @@ def propose(campaign_dir: str | Path, config: ProposeConfig | None = None) -> Pr
                             campaign.dataset_path)
 
     if config.mode == "explore" and config.explore != "eq8":
+        land = None
+        if config.landing:
+            def land(C: np.ndarray) -> np.ndarray:
+                return _landing(fitted, fitted.decode(C)[0], manifest, timing, limits)
         batch = select_information_batch(fitted.reward, box, config.n, rule=config.explore,
-                                          seed=config.seed, options=config.ucb)
+                                          seed=config.seed, options=config.ucb,
+                                          samples=Z[y >= 0], landing=land,
+                                          n_candidates=LANDING_CANDIDATES if land else None)
         region = None
     elif config.mode in UCB_MODES:
         batch = _select(fitted.reward, box, _kappa_rule(config, Z[y >= 0], box), config)
@@ -166,7 +174,6 @@ def _select_top(fitted: Any, df: Any, box: SearchBox, config: ProposeConfig, tim
     plans clipped onto the same motion were a duplicate that the separation, measured at the
     points themselves, let through. Returns the batch, the region and the plans' weights."""
     from ordirl_batch.acquisition.top_tier import lengthscales, pick_batch, region_candidates
-    from ordirl_batch.model.latent import PROJECT_MAX_ITER
 
     Z, y = np.asarray(fitted.Z, dtype=np.float64), np.asarray(fitted.y)
     lab = y >= 0
@@ -183,9 +190,7 @@ def _select_top(fitted: Any, df: Any, box: SearchBox, config: ProposeConfig, tim
     if W_plan.shape[0] == 0:
         raise CampaignError("top-tier batch: no candidates (n_candidates = 0 and no mixtures)")
     if config.top.landing:
-        W_exec = executed_weights(W_plan, manifest.n_basis, manifest.n_dofs, timing, limits)
-        Z_land = (fitted.gplvm.project(W_exec, PROJECT_MAX_ITER) if fitted.gplvm is not None
-                  else W_exec)
+        Z_land = _landing(fitted, W_plan, manifest, timing, limits)
     else:  # session 1's rule (kept for the benchmark): mixtures projected, region points as is
         Z_mix = fitted.gplvm.project(W_mix) if fitted.gplvm is not None else W_mix
         Z_land = np.vstack([Z_mix, Z_region])
@@ -194,6 +199,17 @@ def _select_top(fitted: Any, df: Any, box: SearchBox, config: ProposeConfig, tim
                               lengthscales(fitted.reward, box.dim, box), config.top,
                               avoid=Z[lab] if novel else None)
     return batch, region, W_plan[index]
+
+
+def _landing(fitted: Any, W_plan: np.ndarray, manifest: Any, timing: Any,
+             limits: Any) -> np.ndarray:
+    """Where the executions of the plans ``W_plan (m, D)`` will be labelled ``(m, q)``: each
+    trajectory clipped to the limits, fitted again and projected into the fixed latent space."""
+    from ordirl_batch.model.latent import PROJECT_MAX_ITER
+
+    W_exec = executed_weights(W_plan, manifest.n_basis, manifest.n_dofs, timing, limits)
+    return (fitted.gplvm.project(W_exec, PROJECT_MAX_ITER) if fitted.gplvm is not None
+            else W_exec)
 
 
 def _select(model: Any, box: SearchBox, rule: KappaRule, config: ProposeConfig):
