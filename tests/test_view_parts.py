@@ -122,6 +122,10 @@ def test_acquisition_surface_refused_when_it_would_disagree(bowl_model, batch):
     wrong_samples = proposals.acquisition_surface(batch, saved, crowd, (0, 1), 8)
     assert wrong_samples[0] is None
     assert proposals.acquisition_surface(batch, None, bowl_model.X, (0, 1), 8)[0] is None
+    # An explore batch of another rule than Eq. 8 (no lambda: maximin, bald) has no UCB surface.
+    other_rule = proposals.acquisition_surface(replace(batch, lambda_=None), saved, bowl_model.X,
+                                               (0, 1), 8)
+    assert other_rule[0] is None and "not chosen by UCB" in other_rule[1]
 
 
 def test_fit_tabs_are_the_charts_that_have_bars(tmp_path):

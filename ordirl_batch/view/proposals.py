@@ -64,6 +64,8 @@ def acquisition_surface(batch: ProposalBatch, model, samples: np.ndarray, dims: 
         return None, "no saved model"
     if batch.mode not in ("exploit", "explore"):  # top / best score p(top tier), not UCB
         return None, f"mode {batch.mode} does not maximise UCB: no UCB surface"
+    if batch.mode == "explore" and batch.lambda_ is None:  # an explore rule other than Eq. 8
+        return None, "explore batch not chosen by UCB (Eq. 8): no UCB surface"
     if batch.model_hash != model.model_hash:
         return None, (f"proposed by model {batch.model_hash[:12]}, the saved model is "
                       f"{model.model_hash[:12]}: its surface is not the saved model's")
