@@ -217,12 +217,16 @@ def ingest_in_process(logs: Path, labels: Path, campaign: Path, *args: str) -> t
     return t, result.output
 
 
-def ray_costs(output: str) -> tuple[float, float] | None:
-    """``(start s, stop s)`` of the local Ray (or connect/disconnect of --ray-address) from the
-    command's ``engine:`` line (measured inside the command)."""
+def ray_costs(output: str) -> tuple[float, float, float] | None:
+    """``(start s, stop s, s the command waited for the stop)`` of the local Ray (or connect,
+    disconnect of --ray-address) from the command's ``engine:`` line (measured inside the
+    command; the stop runs beside the fit and the write, the command waits for the rest)."""
     m = re.search(r"(?:started|connected) in ([\d.]+) s(?:,| and) (?:stopped|disconnected) in "
-                  r"([\d.]+) s", output)
-    return (float(m.group(1)), float(m.group(2))) if m else None
+                  r"([\d.]+) s(?: \(waited for ([\d.]+) s)?", output)
+    if not m:
+        return None
+    stop = float(m.group(2))
+    return float(m.group(1)), stop, float(m.group(3)) if m.group(3) else stop
 
 
 class TreeRss:
@@ -540,12 +544,13 @@ def main(argv: list[str] | None = None) -> None:
             if cost is None:
                 print(f"{name}: wall {t / t_local:.2f}x local (target <= 1.3)")
                 continue
-            start, stop = cost
+            start, stop, waited = cost
             what = "start" if "starts" in name else "connect"
             print(f"{name}: wall {t / t_local:.2f}x local (target <= 1.3); of its {t:.2f} s, "
                   f"Ray {what} {start:.2f} s + {'stop' if what == 'start' else 'disconnect'} "
-                  f"{stop:.2f} s, the rest {t - start - stop:.2f} s = "
-                  f"{(t - start - stop) / t_local:.2f}x local")
+                  f"{stop:.2f} s (the command waited {waited:.2f} s of it; the rest ran beside "
+                  f"the fit and the write), the rest {t - start - waited:.2f} s = "
+                  f"{(t - start - waited) / t_local:.2f}x local")
     for name, ok in same.items():
         print(f"identical to local ({name}): {'yes' if ok else 'NO'}")
     for engine, r in rss.items():

@@ -21,7 +21,7 @@ import pytest
 from ordirl_batch.campaign import Campaign
 from ordirl_batch.errors import InputDataError, McapInputError
 from ordirl_batch.ingest import IngestConfig, ingest
-from ordirl_batch.ingest.pool import map_files
+from ordirl_batch.ingest.pool import Teardown, map_files
 from tests.fixtures.ingest import snapshot
 
 REPO = Path(__file__).resolve().parent.parent
@@ -59,7 +59,7 @@ def test_workers_die_with_their_parent(tmp_path):
     script = textwrap.dedent("""
         import sys, time
         from pathlib import Path
-        from ordirl_batch.ingest.pool import map_files
+        from ordirl_batch.ingest.pool import Teardown, map_files
 
         def slow(path, spec):
             time.sleep(60)
@@ -119,7 +119,8 @@ def test_ray_engine_starts_and_stops_its_own_ray(make_logs, tmp_path):
     nice = map_files(lambda f, spec: os.nice(0), [logs] * 4, None, progress=False, engine="ray")
     assert not ray.is_initialized() and nice == [os.nice(0)] * 4
     assert re.fullmatch(r"ray, \d+ task\(s\) on \d+ CPU\(s\); a local Ray started in "
-                        r"\d+\.\d\d s and stopped in \d+\.\d\d s", ours.engine_note)
+                        r"\d+\.\d\d s and stopped in \d+\.\d\d s \(waited for \d+\.\d\d s of "
+                        r"it, the rest beside the fit and the write\)", ours.engine_note)
     local = ingest([logs], None, tmp_path / "local", IngestConfig(workers=2, progress=False))
     assert local.engine_note is None
     assert Campaign(tmp_path / "ray").read_dataset().equals(
@@ -177,3 +178,25 @@ def test_the_per_file_work_imports_neither_polars_nor_rich():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True, env={**os.environ, "PYTHONPATH": str(REPO)})
     assert out.stdout.strip() == ""
+
+
+def test_teardown_runs_beside_the_caller_and_join_waits_and_reraises():
+    """The engine's stop runs in the background; join() waits for it, says how long it waited,
+    and raises its error (not when the caller is raising its own)."""
+    done = []
+    t = Teardown()
+    t.start(lambda: (time.sleep(0.2), done.append(1)))
+    assert done == []  # start() did not wait
+    stats: dict = {}
+    t.join(stats)
+    assert done == [1] and 0 < stats["teardown_wait_s"]
+
+    def fail() -> None:
+        raise RuntimeError("ray.shutdown failed")
+
+    t.start(fail)
+    with pytest.raises(RuntimeError, match="ray.shutdown failed"):
+        t.join()
+    t.start(fail)
+    t.join(quiet=True)  # the caller's own error is the one that propagates
+    t.join()  # nothing left

@@ -137,8 +137,49 @@ def _local_ray_options() -> dict:
                 log_to_driver=False)
 
 
+class Teardown:
+    """What is left of an engine once its results are in: stopping (or disconnecting from) the
+    Ray the map started, run in a background thread so that it overlaps the caller's own work
+    on the results (the fit, the table, the write); :meth:`join` waits for it.
+
+    Ray's stop is mostly waiting (``ray.shutdown`` gives each of its processes up to 1 s to exit
+    and takes 1.3 s on 2 cores; a disconnect from a running cluster takes 0.26 s, Ray 2.60),
+    so waiting for it before the fit would add all of it to the command's time.
+    """
+
+    def __init__(self) -> None:
+        self._threads: list[threading.Thread] = []
+        self._errors: list[BaseException] = []
+
+    def start(self, stop: Callable[[], None]) -> None:
+        def run() -> None:
+            try:
+                stop()
+            except BaseException as e:  # noqa: BLE001 - handed to join(), in the caller's thread
+                self._errors.append(e)
+
+        thread = threading.Thread(target=run, name="engine-teardown", daemon=False)
+        thread.start()
+        self._threads.append(thread)
+
+    def join(self, stats: dict | None = None, quiet: bool = False) -> None:
+        """Wait for the teardown; ``stats["teardown_wait_s"]``: how long this call waited.
+        Raises the teardown's error, if it had one (unless ``quiet``: the caller is already
+        raising its own)."""
+        t0 = time.perf_counter()
+        for thread in self._threads:
+            thread.join()
+        if stats is not None and self._threads:
+            stats["teardown_wait_s"] = time.perf_counter() - t0
+        self._threads.clear()
+        errors, self._errors = self._errors, []
+        if errors and not quiet:
+            raise errors[0]
+
+
 def _ray(fn, files: Sequence[Path], spec, address: str | None,
-         stats: dict | None = None) -> Iterator[tuple[int, list, object]]:
+         stats: dict | None = None,
+         teardown: Teardown | None = None) -> Iterator[tuple[int, list, object]]:
     try:
         import ray
     except ImportError:
@@ -187,16 +228,28 @@ def _ray(fn, files: Sequence[Path], spec, address: str | None,
                 ray.cancel(ref, force=True)
     finally:
         if started:
-            t0 = time.perf_counter()
-            ray.shutdown()
-            stats["ray_stop_s" if not address else "ray_disconnect_s"] = time.perf_counter() - t0
+            def stop() -> None:
+                t0 = time.perf_counter()
+                ray.shutdown()
+                stats["ray_stop_s" if not address else "ray_disconnect_s"] = (
+                    time.perf_counter() - t0)
+
+            if teardown is None:
+                stop()
+            else:
+                teardown.start(stop)
 
 
 # --- the map ---------------------------------------------------------------------------------
 def map_files(fn: Callable[[Path, S], R], files: Sequence[Path], spec: S, *, workers: int = 2,
               progress: bool = True, description: str = "reading MCAP", engine: str = "local",
-              ray_address: str | None = None, stats: dict | None = None) -> list[R]:
+              ray_address: str | None = None, stats: dict | None = None,
+              teardown: Teardown | None = None) -> list[R]:
     """``[fn(f, spec) for f in files]`` on ``engine``, with a bar on stderr (see module doc).
+
+    ``teardown``, when given, receives the stop (or disconnect) of a Ray started here, running
+    in the background: the caller must ``teardown.join()`` (a Ray started or joined here stays
+    initialised until then). Without it the stop is done before this returns.
 
     ``stats``, when given, receives what the engine cost besides the work: for ``ray``,
     ``ray_start_s``/``ray_stop_s`` (a local Ray started and stopped here) or
@@ -215,7 +268,7 @@ def map_files(fn: Callable[[Path, S], R], files: Sequence[Path], spec: S, *, wor
     if engine == "local":
         results = _local(fn, files, spec, workers, stats)
     else:
-        results = _ray(fn, files, spec, ray_address, stats)
+        results = _ray(fn, files, spec, ray_address, stats, teardown)
     if not progress:
         return _collect(results, None)
     from rich.console import Console  # here: a Ray worker importing this module needs no rich

@@ -38,7 +38,7 @@ from ordirl_batch.ingest.episode import (
     process_task,
     reorder_channels,
 )
-from ordirl_batch.ingest.pool import map_files
+from ordirl_batch.ingest.pool import Teardown, map_files
 from ordirl_batch.ingest.segments import match_sources, read_segments, segment_labels
 from ordirl_batch.io.labels import (
     Label,
@@ -271,50 +271,56 @@ def ingest(paths: Sequence[str | Path], labels: str | Path | None, campaign_dir:
         min_samples=config.min_samples, still_range=config.still_range,
         allow_still=config.allow_still, max_chunk_bytes=config.max_chunk_bytes)
     stats: dict = {}
-    eps = map_files(process_task, new_tasks, spec, workers=config.workers,
-                    progress=config.progress, engine=config.engine,
-                    ray_address=config.ray_address, stats=stats)
-    note = None
-    if manifest is None:
-        first = eps[0]
-        manifest = Manifest(tiers=tiers, channels=first.channels, topic=first.topic,
-                            schema_name=first.schema_name, n_basis=n_basis, n_phase=n_phase,
-                            align=config.align or "phase", channel_layout=first.layout)
-        note = first.topic_note
-    eps = _check_batch(eps, manifest)
-    ep_labels = [_episode_label(ep, table) for ep in eps]
-    check_tiers({lb.episode_id: lb for lb in ep_labels if lb is not None}, tiers)
+    teardown = Teardown()  # the engine's stop runs beside the fit and the write below
+    try:
+        eps = map_files(process_task, new_tasks, spec, workers=config.workers,
+                        progress=config.progress, engine=config.engine,
+                        ray_address=config.ray_address, stats=stats, teardown=teardown)
+        note = None
+        if manifest is None:
+            first = eps[0]
+            manifest = Manifest(tiers=tiers, channels=first.channels, topic=first.topic,
+                                schema_name=first.schema_name, n_basis=n_basis, n_phase=n_phase,
+                                align=config.align or "phase", channel_layout=first.layout)
+            note = first.topic_note
+        eps = _check_batch(eps, manifest)
+        ep_labels = [_episode_label(ep, table) for ep in eps]
+        check_tiers({lb.episode_id: lb for lb in ep_labels if lb is not None}, tiers)
 
-    base = empty_dataset(manifest) if old is None else old
-    base, changes = _update_labels(base, table)
-    fit_lines: list[str] = []
-    if eps:
-        reference = None
-        if manifest.align == "dtw":
-            if manifest.dtw_reference is None:  # the first DTW ingest fixes the reference
-                w0 = (old["weights"][0].to_numpy() if old is not None and old.height else
-                      promp.fit_weights(eps[0].aligned[None], n_basis, ridge=config.ridge)[0])
-                manifest = manifest.replace(dtw_reference=tuple(w0))
-            reference = promp.trajectory(np.asarray(manifest.dtw_reference), n_basis,
-                                         manifest.n_dofs, n_steps=n_phase)[0]
-        df = pl.concat([base, _new_rows(eps, ep_labels, manifest, reference, config,
-                                        fit_lines)])
-    else:
-        df = base
-    written = old is None or bool(eps) or not df.equals(old)
-    if written:
-        camp.write(manifest, df)
-    warnings = (
-        *(f"{ep.source}: truncated MCAP file, recovered {ep.n_samples} messages "
-          "(episode marked partial)" for ep in eps if ep.partial),
-        *_grouped(eps, lambda ep: ep.warnings),
-        *fit_lines,
-        *rate_warnings([ep.episode_id for ep in eps], [ep.source for ep in eps],
-                       [ep.rate_hz for ep in eps],
-                       [] if old is None else old["rate_hz"].to_list()),
-    )
-    report = _report(camp, df, manifest, len(tasks), len(eps), changes, warnings, note, written,
-                     _grouped(eps, lambda ep: ep.clock_notes), len(sources))
+        base = empty_dataset(manifest) if old is None else old
+        base, changes = _update_labels(base, table)
+        fit_lines: list[str] = []
+        if eps:
+            reference = None
+            if manifest.align == "dtw":
+                if manifest.dtw_reference is None:  # the first DTW ingest fixes the reference
+                    w0 = (old["weights"][0].to_numpy() if old is not None and old.height else
+                          promp.fit_weights(eps[0].aligned[None], n_basis, ridge=config.ridge)[0])
+                    manifest = manifest.replace(dtw_reference=tuple(w0))
+                reference = promp.trajectory(np.asarray(manifest.dtw_reference), n_basis,
+                                             manifest.n_dofs, n_steps=n_phase)[0]
+            df = pl.concat([base, _new_rows(eps, ep_labels, manifest, reference, config,
+                                            fit_lines)])
+        else:
+            df = base
+        written = old is None or bool(eps) or not df.equals(old)
+        if written:
+            camp.write(manifest, df)
+        warnings = (
+            *(f"{ep.source}: truncated MCAP file, recovered {ep.n_samples} messages "
+              "(episode marked partial)" for ep in eps if ep.partial),
+            *_grouped(eps, lambda ep: ep.warnings),
+            *fit_lines,
+            *rate_warnings([ep.episode_id for ep in eps], [ep.source for ep in eps],
+                           [ep.rate_hz for ep in eps],
+                           [] if old is None else old["rate_hz"].to_list()),
+        )
+        report = _report(camp, df, manifest, len(tasks), len(eps), changes, warnings, note,
+                         written, _grouped(eps, lambda ep: ep.clock_notes), len(sources))
+    except BaseException:
+        teardown.join(stats, quiet=True)  # the error in flight is the one to report
+        raise
+    teardown.join(stats)
     return dataclasses.replace(report, engine_note=_engine_note(stats))
 
 
@@ -323,12 +329,14 @@ def _engine_note(stats: dict) -> str | None:
     if "ray_cpus" not in stats:
         return None
     tasks = f"{stats['tasks']} task(s) on {stats['ray_cpus']} CPU(s)"
+    waited = (f" (waited for {stats['teardown_wait_s']:.2f} s of it, the rest beside the fit "
+              "and the write)" if "teardown_wait_s" in stats else "")
     if "ray_start_s" in stats:
         return (f"ray, {tasks}; a local Ray started in {stats['ray_start_s']:.2f} s and stopped "
-                f"in {stats.get('ray_stop_s', float('nan')):.2f} s")
+                f"in {stats.get('ray_stop_s', float('nan')):.2f} s{waited}")
     if "ray_connect_s" in stats:
         return (f"ray, {tasks}; connected in {stats['ray_connect_s']:.2f} s, disconnected in "
-                f"{stats.get('ray_disconnect_s', float('nan')):.2f} s")
+                f"{stats.get('ray_disconnect_s', float('nan')):.2f} s{waited}")
     return f"ray, {tasks}; the Ray already running in this process"
 
 
