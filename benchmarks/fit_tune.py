@@ -59,7 +59,16 @@ RATERS = {  # hierarchical prior widths, raters family
     "rater_log_sigma_sd0.25": {"RATER_LOG_SIGMA_SD": 0.25},
     "rater_log_sigma_sd1": {"RATER_LOG_SIGMA_SD": 1.0},
 }
-CONFIGS |= ROUND3 | RATERS
+# fourth round (session 3): the range of the true reward, Eq. (10)'s [-0.5, C - 0.5], as a soft
+# bound on f at the training inputs (fitting.box_terms; results/fit_tune_round4.json)
+ROUND4 = {"box_none": {"BOX": None}, "box_top": {"BOX": "top", "BOX_TAU": 0.1},
+          "box_both": {"BOX": "both", "BOX_TAU": 0.1},
+          # tau 0.1 made the variational solves stiff (1 / tau^2); a quarter tier instead
+          "box_top_tau0.25": {"BOX": "top", "BOX_TAU": 0.25},
+          # the bound only in q's solve, the hyperparameters fitted without it
+          "box_top_q_only": {"BOX": "top", "BOX_TAU": 0.25, "BOX_IN_HYPER": False},
+          "box_top_q_only_tau0.1": {"BOX": "top", "BOX_TAU": 0.1, "BOX_IN_HYPER": False}}
+CONFIGS |= ROUND3 | RATERS | ROUND4
 
 
 @setup_numerics

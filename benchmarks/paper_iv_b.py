@@ -83,7 +83,7 @@ def run_policy(task: ViaPointTask, space: LatentSpace, y0: np.ndarray, policy: s
     Z, y = space.Z.copy(), y0.copy()
     rng = rng_for(2, seed, task.n_tiers, POLICIES.index(policy))
     lo, hi = -0.5, task.n_tiers - 0.5
-    mse, mse_raw, rewards = [], [], []
+    mse, mse_raw, rewards, mse_above, share_above = [], [], [], [], []
     model = None
     for s in range(n_added + 1):
         if s % refit_every == 0 and s < n_added:  # hyperparameters re-learned
@@ -93,6 +93,9 @@ def run_policy(task: ViaPointTask, space: LatentSpace, y0: np.ndarray, policy: s
         mu, _ = model.predict(Zs)
         mse.append(float(np.mean((mu - np.clip(truth_s, lo, hi)) ** 2)))  # Fig. 4
         mse_raw.append(float(np.mean((mu - truth_s) ** 2)))
+        above = mu > hi  # the mean past the top of Eq. (10)'s scale, where no truth lies
+        mse_above.append(float(np.mean((mu - np.clip(truth_s, lo, hi)) ** 2 * above)))
+        share_above.append(float(np.mean(above)))
         if s == n_added:
             break
         rule = (FixedKappa(EXPLOIT_KAPPA) if policy == "exploit"
@@ -101,7 +104,8 @@ def run_policy(task: ViaPointTask, space: LatentSpace, y0: np.ndarray, policy: s
         Y_new = space.trajectories(point.z[None, :])  # Pi(z_s): Algorithm 1, line 5
         rewards.append(float(task.reward(Y_new)[0]))
         Z, y = np.vstack([Z, point.z[None, :]]), np.append(y, task.tiers(Y_new))
-    return {"mse": mse, "mse_unclipped": mse_raw, "added_rewards": rewards,
+    return {"mse": mse, "mse_unclipped": mse_raw, "mse_above_top": mse_above,
+            "share_above_top": share_above, "added_rewards": rewards,
             "added_tiers": y[N_INIT:].tolist()}
 
 
@@ -110,6 +114,8 @@ def run(args) -> dict:
     n_latent = 500 if args.quick else 10_000
     tiers = TIERS[:1] if args.quick else TIERS
     model_kw = {"n_restarts": 1, "max_iter": 40} if args.quick else {"n_restarts": 1}
+    if args.box != "default":  # the reward's range (OrdinalGP's box), for the comparison
+        model_kw["box"] = None if args.box == "none" else args.box
     ucb = UcbOptions(n_candidates=64, n_starts=2, maxiter=20) if args.quick else UcbOptions()
     runs: dict = {C: {p: [] for p in POLICIES} for C in tiers}
     recon, example = [], None
@@ -146,8 +152,10 @@ def run(args) -> dict:
             summary[C][p] = {
                 "mean_added_reward": mean_ci95([np.mean(x["added_rewards"]) for x in r]),
                 "mse_curve": mse.mean(0), "mse_drop": float(mse[:, 0].mean() - mse[:, -1].mean()),
+                "mse_above_top_curve": np.mean([x["mse_above_top"] for x in r], 0),
+                "share_above_top_curve": np.mean([x["share_above_top"] for x in r], 0),
                 "n_runs": len(r)}
-    return {"tiers": list(tiers), "n_added": n_added, "n_latent_samples": n_latent,
+    return {"tiers": list(tiers), "n_added": n_added, "box": args.box, "n_latent_samples": n_latent,
             "latent_dim": args.latent_dim, "refit_every": args.refit_every,
             "lambda": args.lambda_, "seeds": args.seeds,
             "gplvm_recon_rmse": mean_ci95(recon), "summary": summary,
@@ -199,9 +207,12 @@ def main(argv: Sequence[str] | None = None) -> dict:
     args = parse_args(__doc__.splitlines()[0], default_seeds=3, argv=argv, extra={
         "--refit-every": {"type": int, "default": 5, "help": "hyperparameter refit period"},
         "--latent-dim": {"type": int, "default": 2, "help": "GPLVM latent dimension"},
+        "--box": {"default": "default", "choices": ["default", "none", "top", "both"],
+                  "help": "OrdinalGP's bound on the reward's range (default: the model's)"},
         "--lambda": {"type": float, "default": DEFAULT_LAMBDA, "dest": "lambda_",
                      "help": "Eq. (8) interval width"}})
-    name = "paper_iv_b" + ("_quick" if args.quick else "")
+    name = ("paper_iv_b" + ("" if args.box == "default" else f"_box_{args.box}")
+            + ("_quick" if args.quick else ""))
     t0 = time.perf_counter()
     res = run(args)
     res["seconds"] = time.perf_counter() - t0

@@ -11,6 +11,7 @@ from scipy.special import log_ndtr
 
 from ordirl_batch import OrdinalGP
 from ordirl_batch.errors import InputDataError, ModelError
+from ordirl_batch.model import params
 
 
 def test_predictions_have_the_documented_shapes(fitted_gp):
@@ -59,7 +60,9 @@ def test_hyperparameters_can_be_given_back_and_are_held_fixed(fitted_gp, fast_gp
     assert again.hyperparameters["outputscale"] == pytest.approx(h["outputscale"], rel=1e-12)
     # Same hyperparameters, unique variational optimum: the same posterior.
     np.testing.assert_allclose(again.predict(X)[0], gp.predict(X)[0], atol=2e-2)
-    assert again.elbo >= gp.elbo - 1e-6  # a longer run from the prior reaches the same optimum
+    # a longer run from the prior reaches the same optimum (to L-BFGS-B's gtol: the reward's
+    # bound at C - 0.5 makes some directions stiff, 1/tau^2, and the stop 3e-6 short there)
+    assert again.elbo >= gp.elbo - 1e-5
 
 
 def test_condition_on_adds_points_and_keeps_hyperparameters(fitted_gp):
@@ -220,7 +223,10 @@ def test_variational_optimum_matches_an_independent_numpy_solve(tier_data):
         C[rows, cols] = p[n:]
         v = (C**2).sum(1)
         f = mu[:, None] + np.sqrt(2 * v)[:, None] * t[None, :]
-        ell = (_log_lik_np(y[:, None], f, 3, 0.25) * w).sum() / np.sqrt(np.pi)
+        lp = _log_lik_np(y[:, None], f, 3, 0.25)
+        if gp.box == "top":  # the reward's range: f <= C - 0.5, a probit factor of width tau
+            lp = lp + log_ndtr((2.5 - f) / params.BOX_TAU)
+        ell = (lp * w).sum() / np.sqrt(np.pi)
         d = mu - h["mean"]
         kl = 0.5 * (np.trace(Kinv @ C @ C.T) + d @ Kinv @ d - n + logdetK
                     - 2 * np.log(np.abs(np.diag(C))).sum())

@@ -24,7 +24,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from ordirl_batch.model import cvi, variational
+from ordirl_batch.model import cvi, params, variational
 from ordirl_batch.model.kernel import Kernel
 from ordirl_batch.model.likelihood import Gauss, OrdinalLikelihood
 from ordirl_batch.model.optim import lbfgsb
@@ -49,6 +49,7 @@ class Problem:
     span: np.ndarray  # (d,) per-dimension span of X (1 where constant)
     kernel: Kernel
     spec: HyperSpec
+    box: tuple[float | None, float | None] = (None, None)  # range of f, see :func:`box_terms`
 
 
 @dataclass
@@ -70,18 +71,56 @@ class SparseQ:
     Zu: Tensor
 
 
+def box_terms(pb: Problem, mean: Tensor, var: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+    """The range of the reward at each training input, ``(E, dE/dm, dE/dv)`` each ``(n,)``:
+    ``E = E_{N(f; m, v)}[log Phi((hi - f) / tau) + log Phi((f - lo) / tau)]`` with
+    ``(lo, hi) = pb.box`` (a None side is open) and ``tau = params.BOX_TAU``, by Gauss-Hermite
+    quadrature (derivatives in closed form, ``dE/dv`` by Stein's lemma as in the likelihood).
+
+    Eq. (10) maps ``[r_min, r_max]`` onto the tier scale ``[-0.5, C - 0.5]``: the true reward
+    (not the noisy one that a rater reads, which Eq. 10 clips) lies inside. The ordinal
+    likelihood is flat beyond the end edges, so without this factor nothing but the GP prior
+    stops ``f`` running past ``C - 0.5`` over a plateau of top-tier labels. A soft probit box
+    (width ``tau``), the virtual-observation form of a bound (Riihimaki and Vehtari 2010)."""
+    zero = torch.zeros_like(mean)
+    lo, hi = pb.box
+    if lo is None and hi is None:
+        return zero, zero, zero
+    tau = params.BOX_TAU
+    t, w = pb.likelihood._nodes
+    root = torch.sqrt(2.0 * var)
+    f = mean.unsqueeze(0) + root.unsqueeze(0) * t.unsqueeze(-1)  # (L, n)
+    lp, g = torch.zeros_like(f), torch.zeros_like(f)
+    for bound, sign in ((hi, -1.0), (lo, 1.0)):
+        if bound is None:
+            continue
+        z = sign * (f - bound) / tau
+        log_cdf = torch.special.log_ndtr(z)
+        lp = lp + log_cdf
+        g = g + sign * torch.exp(-0.5 * z * z - 0.5 * math.log(2 * math.pi) - log_cdf) / tau
+    wn = w.unsqueeze(-1) / math.sqrt(math.pi)
+    return (wn * lp).sum(0), (wn * g).sum(0), (wn * g * t.unsqueeze(-1)).sum(0) / root
+
+
 def ell_fn(pb: Problem, h: Hyper) -> Callable[[Tensor, Tensor], Tensor]:
-    """``(mu', v) -> E_{N(mu' + c, v)}[log p(y_i | f)]`` per label ``(n,)``."""
+    """``(mu', v) -> E_{N(mu' + c, v)}[log p(y_i | f)]`` per label ``(n,)`` (with the reward's
+    range, :func:`box_terms`)."""
     edges, sigma = h.per_point(pb.rater)
-    return lambda m, v: pb.likelihood.expected_log_prob(pb.y, Gauss(m + pb.mean, v),
-                                                         edges=edges, sigma=sigma)
+    return lambda m, v: (pb.likelihood.expected_log_prob(pb.y, Gauss(m + pb.mean, v),
+                                                          edges=edges, sigma=sigma)
+                         + box_terms(pb, m + pb.mean, v)[0])
 
 
 def ell_grads_fn(pb: Problem, h: Hyper) -> cvi.EllGrads:
     """``(mu', v) -> (E, dE/dmu', dE/dv)`` per label, without autograd (the CVI steps)."""
     edges, sigma = h.per_point(pb.rater)
-    return lambda m, v: pb.likelihood.expected_log_prob_and_grads(pb.y, m + pb.mean, v,
-                                                                  edges, sigma)
+
+    def grads(m: Tensor, v: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        e, gm, gv = pb.likelihood.expected_log_prob_and_grads(pb.y, m + pb.mean, v, edges, sigma)
+        be, bm, bv = box_terms(pb, m + pb.mean, v)
+        return e + be, gm + bm, gv + bv
+
+    return grads
 
 
 def kernel_with_jitter(pb: Problem, ls: Tensor, s: Tensor) -> Tensor:

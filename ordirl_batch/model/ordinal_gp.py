@@ -8,7 +8,9 @@ Kernel: Matern 3/2 with ARD lengthscales initialised at a tenth of each input's 
 Identifiability by design (``params.py``): the probit noise ``sigma`` is learnt with the kernel
 (``sigma=`` a number holds it fixed); for ``C >= 4`` the inner bin edges are learnt, ordered, the
 outer two pinned at ``0.5`` and ``C - 1.5`` (Chu and Ghahramani 2005); priors follow from the tier
-scale; the output scale is bounded at a prior sd of the tier range. With ``raters=`` each rater
+scale; the output scale is bounded at a prior sd of the tier range; the true reward at the
+training inputs is bounded above at the top of Eq. (10)'s scale, ``C - 0.5``, in the solve of q (``box="top"``,
+``fitting.box_terms``: the likelihood is flat above the top edge). With ``raters=`` each rater
 with at least ``min_rater_labels`` labels gets its own noise and edge offset, shrunk to the
 population by a hierarchical prior; the others are the population.
 :meth:`OrdinalGP.paper_faithful` is the paper's fit (sigma 0.25, fixed edges, no priors).
@@ -16,6 +18,7 @@ population by a hierarchical prior; the others are the population.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections import Counter
 from typing import Any
@@ -25,7 +28,7 @@ import torch
 from torch import Tensor
 
 from ordirl_batch.errors import InputDataError, ModelError
-from ordirl_batch.model import cvi, fitting, variational
+from ordirl_batch.model import cvi, fitting, params, variational
 from ordirl_batch.model.data import check_hyperparameters, check_raters, check_X, check_xy
 from ordirl_batch.model.kernel import DEFAULT_KERNEL, get_kernel
 from ordirl_batch.model.likelihood import Gauss, OrdinalLikelihood
@@ -63,6 +66,9 @@ class OrdinalGP:
         num_threads: threads of torch and of the BLAS inside ``fit`` and ``condition_on`` (the
             caller's settings are restored afterwards; results do not depend on them,
             :func:`optim.threads`).
+        box: the range of the true reward at the training inputs: ``"top"`` (the default with
+            priors) bounds ``f`` above at ``C - 0.5``, ``"both"`` also below at ``-0.5``, None
+            leaves it open (the paper-faithful fit); ``"default"``: ``params.BOX`` with priors.
     """
 
     def __init__(self, n_classes: int, sigma: float | None = None, seed: int = 0, *,
@@ -70,7 +76,8 @@ class OrdinalGP:
                  priors: bool = True, kernel: str = DEFAULT_KERNEL, min_rater_labels: int = 5,
                  n_restarts: int = 1, max_iter: int = 200, max_full: int = 300,
                  n_inducing: int = 100, condition_max_iter: int = 50,
-                 num_quadrature: int = 20, num_threads: int = 1) -> None:
+                 num_quadrature: int = 20, num_threads: int = 1,
+                 box: str | None = "default") -> None:
         if sigma is not None and not (math.isfinite(sigma) and sigma > 0):
             raise InputDataError(f"OrdinalGP: sigma must be a positive number or None (learnt), "
                                  f"got {sigma!r}")
@@ -81,6 +88,10 @@ class OrdinalGP:
         self.kernel_name, self._kernel = kernel, get_kernel(kernel)
         self.likelihood = OrdinalLikelihood(n_classes, PAPER_SIGMA if sigma is None else sigma,
                                             num_quadrature)
+        # The range of the true reward (fitting.box_terms), by default with the priors
+        self.box = (params.BOX if priors else None) if box == "default" else box
+        if self.box not in (None, "top", "both"):
+            raise InputDataError(f"OrdinalGP: box must be None, 'top' or 'both', got {box!r}")
         self.n_classes, self.seed = int(n_classes), int(seed)
         self.sigma_fixed = None if sigma is None else float(sigma)
         self.fixed = None if hyperparameters is None else dict(hyperparameters)
@@ -104,7 +115,8 @@ class OrdinalGP:
                     kernel=self.kernel_name, min_rater_labels=self.min_rater_labels,
                     n_restarts=self.n_restarts, max_iter=self.max_iter, max_full=self.max_full,
                     n_inducing=self.n_inducing, condition_max_iter=self.condition_max_iter,
-                    num_quadrature=self.num_quadrature, num_threads=self.num_threads)
+                    num_quadrature=self.num_quadrature, num_threads=self.num_threads,
+                    box=self.box)
 
     # --- what was learnt ----------
 
@@ -157,9 +169,11 @@ class OrdinalGP:
         if span is None:
             span = X.max(0) - X.min(0)
             span = np.where(span > 0, span, 1.0)
+        C = self.n_classes
+        box = (None if self.box != "both" else -0.5, None if self.box is None else C - 0.5)
         return fitting.Problem(torch.as_tensor(X, dtype=F64), torch.as_tensor(y, dtype=torch.int64),
                           torch.as_tensor(rater, dtype=torch.int64), self.likelihood,
-                          float(mean), span, self._kernel, spec)
+                          float(mean), span, self._kernel, spec, box)
 
     def fit(self, X: np.ndarray, y: np.ndarray, raters: Any = None) -> OrdinalGP:
         """Fit to ``X`` ``(n, d)`` and integer tiers ``y`` ``(n,)``; ``raters``: ``n`` names
@@ -200,7 +214,12 @@ class OrdinalGP:
             pb = self._problem(X, y, rater, 0.5 * (C - 1), spec)
             # Above max_full labels the data pin the hyperparameters down: one start.
             starts = fitting.starts_for(pb.span, C, 1 if sparse else self.n_restarts, rng)
-            best = fitting.fit_hyper(pb, starts, self.max_iter, Zu)
+            # The reward's bound enters the hyperparameters' objective of the full VGP only: in
+            # the sparse model it would penalise the Nystrom residual variance, which no site
+            # can shrink, and pull the lengthscales long (tests/test_ordinal_gp.py).
+            in_hyper = params.BOX_IN_HYPER and not sparse
+            hpb = pb if in_hyper else dataclasses.replace(pb, box=(None, None))
+            best = fitting.fit_hyper(hpb, starts, self.max_iter, Zu)
             h, g, Lam = best.h, best.g, best.Lam
         self._rater_names, self._rater_counts = modelled, dict(counts)
         if sparse:
@@ -410,7 +429,9 @@ class OrdinalGP:
     def from_state_dict(cls, state: dict[str, Any]) -> OrdinalGP:
         """The fitted model saved by :meth:`state_dict` (predictions are identical); the
         format-1 dicts of earlier versions load too."""
-        gp = cls(state["n_classes"], state["sigma"], state["seed"], **state["options"])
+        # states saved before the reward's range was modelled were fitted without it
+        options = {"box": None, **state["options"]}
+        gp = cls(state["n_classes"], state["sigma"], state["seed"], **options)
         hp = state["hyperparameters"]
         gp.fixed = dict(hp)
         d = state["X"].shape[1]

@@ -17,6 +17,15 @@ tier one unit wide) or from the input span, never from a task:
 - inner bin edges (``C >= 4``): the outer two are pinned at ``0.5`` and ``C - 1.5`` (they fix the
   scale, Chu and Ghahramani 2005); the ``C - 2`` inner gaps are ``(C - 2) softmax([0, eta])``,
   ordered by construction, ``eta ~ N(0, 0.5^2)`` (gaps within a factor 1.6 of equal at one sd);
+- the range of the true reward: Eq. (10) maps ``[r_min, r_max]`` onto ``[-0.5, C - 0.5]``, and
+  the ordinal likelihood is flat past the end edges, so over a plateau of top-tier labels only
+  the GP prior held ``f`` back (Sec. IV-D at alpha 0.45: the mean rose to 3.3 where the truth
+  is at most 2.5). ``f`` at the training inputs is bounded above at ``C - 0.5`` by a soft probit
+  factor of width ``BOX_TAU`` (a quarter of a tier), ``fitting.box_terms``, in the solve of
+  ``q``; the hyperparameters are fitted without it (``BOX_IN_HYPER``). Only the
+  top: ``r_max`` is the best reward there is (every task here is a negated cost, 0 at the
+  optimum), while below ``r_min`` Eq. (10) clips (the projectile task at alpha < pi/12, IV-B's
+  ``r_min = -2.5``); bounding both sides was worse on the tuning seeds (round 4 below);
 - raters (hierarchical): rater ``r``'s edges shift by ``delta_r`` tiers and its noise is
   ``sigma exp(e_r)``; ``delta_r ~ N(0, 0.5^2)``, ``e_r ~ N(0, 0.5^2)`` shrink each rater to the
   population. The offsets are centred (they sum to zero over the modelled raters): the
@@ -33,6 +42,19 @@ a = 1 (which also pulls every lengthscale towards a few spacings) did not; the f
 d-dimensional spacing ``span n^(-1/d)`` did better on the tuning seeds but flattened the reward
 of the 20 sample demos in a 3-D latent space (5-fold accuracy 0.2 against 0.5), so it was not
 taken.
+Round 4 (session 3, all 8 families, seeds 0-5; ``results/fit_tune_round4.json``; mean RMSE /
+held-out log-lik / ECE / ECE with >= 100 labels): no bound 0.381 / -0.681 / 0.073 / 0.052; the
+top bounded, tau 0.1, also in the hyperparameters' objective 0.360 / -0.681 / 0.071 / 0.049;
+the same at tau 0.25 0.368 / -0.684 / 0.072 / 0.056; both sides 0.389 / -0.696 / 0.080 / 0.050
+(the projectile rewards below ``r_min``); end tiers of the likelihood one tier wide instead
+(the *noisy* reward in range, which Eq. 10's clipping contradicts) 0.397 / -0.718 / 0.081 /
+0.054; **the top bounded in q only, tau 0.25 (the default)** 0.372 / -0.681 / 0.072 / 0.054.
+The default is not the best-scoring row: at tau 0.1, 20 Gauss-Hermite nodes integrate the
+bound to only 2-3% (posterior sds of 0.1-0.2 at the top edge), CVI no longer converges to
+1e-10 in 3000 steps, and in the hyperparameters' objective the bound on the 15 points of IV-B
+at C = 5 dropped a latent dimension on 2 of 10 sets (lengthscale 22-25 spans) and in a sparse
+fit penalised the Nystrom residual variance (training accuracy 0.94 -> 0.70); q only at tau
+0.25 keeps the hyperparameters of the open model and fixes the overshoot as well (IV-D).
 """
 
 from __future__ import annotations
@@ -61,6 +83,11 @@ OS_MIN = 1e-3  # lower bound of s, times its median
 EDGE_PRIOR_SD = 0.5
 RATER_OFFSET_SD = 0.5  # tiers
 RATER_LOG_SIGMA_SD = 0.5
+# The range of the true reward on the tier scale (Eq. 10: [r_min, r_max] -> [-0.5, C - 0.5]):
+# "top" bounds f above at C - 0.5, "both" also below at -0.5, None: open (fitting.box_terms)
+BOX: str | None = "top"  # chosen on the tuning seeds (benchmarks/fit_tune.py round 4)
+BOX_IN_HYPER = False  # True: the bound in the full VGP's hyperparameter objective too
+BOX_TAU = 0.25  # tiers: the width of the soft bound
 PAPER_SIGMA = 0.25  # Sec. IV
 PAPER_OS_BOUNDS = (1e-4, 1e4)  # paper-faithful fit: no prior, only a numerical box on s
 
