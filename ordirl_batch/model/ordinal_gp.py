@@ -9,8 +9,9 @@ Identifiability by design (``params.py``): the probit noise ``sigma`` is learnt 
 (``sigma=`` a number holds it fixed); for ``C >= 4`` the inner bin edges are learnt, ordered, the
 outer two pinned at ``0.5`` and ``C - 1.5`` (Chu and Ghahramani 2005); priors follow from the tier
 scale; the output scale is bounded at a prior sd of the tier range; the true reward at the
-training inputs is bounded above at the top of Eq. (10)'s scale, ``C - 0.5``, in the solve of q (``box="top"``,
-``fitting.box_terms``: the likelihood is flat above the top edge). With ``raters=`` each rater
+training inputs is bounded above at the top of Eq. (10)'s scale, ``C - 0.5``, in the solve of
+q (``box="top"``, ``fitting.box_terms``: the likelihood is flat above the top edge). With
+``raters=`` each rater
 with at least ``min_rater_labels`` labels gets its own noise and edge offset, shrunk to the
 population by a hierarchical prior; the others are the population.
 :meth:`OrdinalGP.paper_faithful` is the paper's fit (sigma 0.25, fixed edges, no priors).
