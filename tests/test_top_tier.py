@@ -76,9 +76,10 @@ def test_saturated_candidates_are_ranked_by_the_latent_mean(bowl_model):
     np.testing.assert_array_equal(index, sure[np.argsort(mean[sure])[::-1][:3]])
     assert batch.picks[0].mu == pytest.approx(mean[sure].max())
     # Without saturation the first pick is the most probable top-tier candidate, which is not
-    # the same rule (on this model the two first picks differ).
-    _, plain = pick_batch(m.gp, C, 1, ls, TopTierOptions(separation=0.0, saturation=None))
-    assert plain[0] == int(np.argmax(pt)) and plain[0] != index[0]
+    # the same rule (on this model the two batches of three differ; #11, session 3: with the
+    # reward bounded at C - 0.5 their first picks coincide here).
+    _, plain = pick_batch(m.gp, C, 3, ls, TopTierOptions(separation=1e-9, saturation=None))
+    assert plain[0] == int(np.argmax(pt)) and plain.tolist() != index.tolist()
 
 
 def test_identical_candidates_are_never_picked_twice(bowl_model):
