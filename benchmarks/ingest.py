@@ -217,16 +217,19 @@ def ingest_in_process(logs: Path, labels: Path, campaign: Path, *args: str) -> t
     return t, result.output
 
 
-def ray_costs(output: str) -> tuple[float, float, float] | None:
-    """``(start s, stop s, s the command waited for the stop)`` of the local Ray (or connect,
-    disconnect of --ray-address) from the command's ``engine:`` line (measured inside the
-    command; the stop runs beside the fit and the write, the command waits for the rest)."""
+def ray_costs(output: str) -> tuple[float, float, float, float | None] | None:
+    """``(start s, stop s, s the command waited for the stop, s to the first results)`` of the
+    local Ray (or connect, disconnect of --ray-address) from the command's ``engine:`` line
+    (measured inside the command; the stop runs beside the fit and the write, the command waits
+    for the rest; the first results come when a fresh worker has started and done a batch)."""
     m = re.search(r"(?:started|connected) in ([\d.]+) s(?:,| and) (?:stopped|disconnected) in "
                   r"([\d.]+) s(?: \(waited for ([\d.]+) s)?", output)
     if not m:
         return None
+    first = re.search(r"first results ([\d.]+) s after", output)
     stop = float(m.group(2))
-    return float(m.group(1)), stop, float(m.group(3)) if m.group(3) else stop
+    return (float(m.group(1)), stop, float(m.group(3)) if m.group(3) else stop,
+            float(first.group(1)) if first else None)
 
 
 class TreeRss:
@@ -457,6 +460,7 @@ def main(argv: list[str] | None = None) -> None:
     rss = {}
     ray_cost: dict[str, tuple[float, float]] = {}
     runs: dict[str, list[float]] = {}  # wall s of every repeat
+    runs_cost: dict[str, list] = {}  # ray_costs of every repeat
     repeat = 1 if args.quick else args.repeat
     try:
         key_local = f"ordirl ingest --engine local --workers {args.workers}"
@@ -497,6 +501,7 @@ def main(argv: list[str] | None = None) -> None:
                 cluster.wait(60)
             times[key], ray_cost[key] = median_run(addr_runs)
             runs[key] = [x[0] for x in addr_runs]
+            runs_cost[key] = [x[1] for x in addr_runs]
             for r in range(repeat):
                 same["ray --ray-address" + (f" (repeat {r})" if r else "")] = same_results(
                     work / "local", work / f"ray_addr{r}")
@@ -528,7 +533,9 @@ def main(argv: list[str] | None = None) -> None:
           f"(CPU s the ceiling needs per CPU s the command needs: independent of the load)")
     for name, walls in runs.items():
         print(f"{name}: {len(walls)} run(s), wall s {', '.join(f'{w:.2f}' for w in walls)} "
-              "(the median is in the table)")
+              "(the median is in the table)" + (f"; Ray costs (connect, disconnect, waited, "
+                                                f"first results) {runs_cost[name]}"
+                                                if name in runs_cost else ""))
     print(f"local ingest's {t_local:.2f} s of wall: the map (workers reading; this process "
           f"receiving) {phases['map_wall_s']:.2f} s, this process's serial work before and after "
           f"it (discovery, labels; fit, table, write) {t_local - phases['map_wall_s']:.2f} s; "
@@ -544,13 +551,14 @@ def main(argv: list[str] | None = None) -> None:
             if cost is None:
                 print(f"{name}: wall {t / t_local:.2f}x local (target <= 1.3)")
                 continue
-            start, stop, waited = cost
+            start, stop, waited, first = cost
             what = "start" if "starts" in name else "connect"
             print(f"{name}: wall {t / t_local:.2f}x local (target <= 1.3); of its {t:.2f} s, "
                   f"Ray {what} {start:.2f} s + {'stop' if what == 'start' else 'disconnect'} "
                   f"{stop:.2f} s (the command waited {waited:.2f} s of it; the rest ran beside "
                   f"the fit and the write), the rest {t - start - waited:.2f} s = "
-                  f"{(t - start - waited) / t_local:.2f}x local")
+                  f"{(t - start - waited) / t_local:.2f}x local; first results {first} s after "
+                  "the tasks were submitted")
     for name, ok in same.items():
         print(f"identical to local ({name}): {'yes' if ok else 'NO'}")
     for engine, r in rss.items():
@@ -591,7 +599,7 @@ def main(argv: list[str] | None = None) -> None:
                      "duration_s": DURATION},
             "cpus": os.cpu_count(), "load_before": load0, "load_after": load1,
             "workers": args.workers, "wall_s": times, "cpu_s": cpus, "local_phases": phases,
-            "repeats_wall_s": runs,
+            "repeats_wall_s": runs, "repeats_ray_costs": runs_cost,
             "x_baseline": {k: t_base / t for k, t in times.items()},
             "x_ceiling_1": {k: t_c1 / t for k, t in times.items()},
             "x_ceiling_n": {k: t_c2 / t for k, t in times.items()},

@@ -120,7 +120,8 @@ def test_ray_engine_starts_and_stops_its_own_ray(make_logs, tmp_path):
     assert not ray.is_initialized() and nice == [os.nice(0)] * 4
     assert re.fullmatch(r"ray, \d+ task\(s\) on \d+ CPU\(s\); a local Ray started in "
                         r"\d+\.\d\d s and stopped in \d+\.\d\d s \(waited for \d+\.\d\d s of "
-                        r"it, the rest beside the fit and the write\)", ours.engine_note)
+                        r"it, the rest beside the fit and the write\); first results "
+                        r"\d+\.\d\d s after the tasks were submitted", ours.engine_note)
     local = ingest([logs], None, tmp_path / "local", IngestConfig(workers=2, progress=False))
     assert local.engine_note is None
     assert Campaign(tmp_path / "ray").read_dataset().equals(

@@ -216,11 +216,13 @@ def _ray(fn, files: Sequence[Path], spec, address: str | None,
         fn_ref, spec_ref = ray.put(fn), ray.put(spec)
         batches = _batches(files, slots)
         stats.update(ray_cpus=slots, tasks=len(batches))
+        t_submit = time.perf_counter()
         refs = {task.remote(fn_ref, batch, spec_ref): b for b, batch in enumerate(batches)}
         pending = list(refs)
         try:
             while pending:
                 done, pending = ray.wait(pending, num_returns=1)
+                stats.setdefault("first_result_s", time.perf_counter() - t_submit)
                 for ref in done:
                     yield refs[ref], *ray.get(ref)
         finally:
@@ -253,7 +255,9 @@ def map_files(fn: Callable[[Path, S], R], files: Sequence[Path], spec: S, *, wor
 
     ``stats``, when given, receives what the engine cost besides the work: for ``ray``,
     ``ray_start_s``/``ray_stop_s`` (a local Ray started and stopped here) or
-    ``ray_connect_s``/``ray_disconnect_s`` (``ray_address``), ``ray_cpus``, ``tasks``; for
+    ``ray_connect_s``/``ray_disconnect_s`` (``ray_address``), ``ray_cpus``, ``tasks``,
+    ``first_result_s`` (from submitting the tasks to the first one done: a fresh worker's start
+    and a batch's work); for
     ``local``, ``workers`` and ``tasks``.
 
     Raises the OrdirlError of the first failing file in input order.

@@ -331,12 +331,14 @@ def _engine_note(stats: dict) -> str | None:
     tasks = f"{stats['tasks']} task(s) on {stats['ray_cpus']} CPU(s)"
     waited = (f" (waited for {stats['teardown_wait_s']:.2f} s of it, the rest beside the fit "
               "and the write)" if "teardown_wait_s" in stats else "")
+    first = (f"; first results {stats['first_result_s']:.2f} s after the tasks were submitted"
+             if "first_result_s" in stats else "")
     if "ray_start_s" in stats:
         return (f"ray, {tasks}; a local Ray started in {stats['ray_start_s']:.2f} s and stopped "
-                f"in {stats.get('ray_stop_s', float('nan')):.2f} s{waited}")
+                f"in {stats.get('ray_stop_s', float('nan')):.2f} s{waited}{first}")
     if "ray_connect_s" in stats:
         return (f"ray, {tasks}; connected in {stats['ray_connect_s']:.2f} s, disconnected in "
-                f"{stats.get('ray_disconnect_s', float('nan')):.2f} s{waited}")
+                f"{stats.get('ray_disconnect_s', float('nan')):.2f} s{waited}{first}")
     return f"ray, {tasks}; the Ray already running in this process"
 
 
