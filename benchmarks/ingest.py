@@ -18,7 +18,9 @@ under /tmp (``--cache``) and reused. In ONE run, on the same files (page cache w
                       started and stopped inside the command; the command's ``engine:`` line
                       gives the start and stop times, printed apart), and with
                       ``--ray-address`` of a Ray started beforehand (in another process,
-                      stopped afterwards);
+                      stopped afterwards); each ingest on it is a new Ray job: the first one
+                      gets the workers Ray prestarted with the cluster, the later ones start
+                      fresh workers (``--repeat`` runs: every one is listed);
   peak memory       - ``ordirl ingest`` in a subprocess per engine, its whole process tree
                       sampled (the command's own RSS; the sums of RSS, PSS and USS over the
                       command and all its descendants: pool workers, or Ray's gcs, raylet,
@@ -323,7 +325,8 @@ def start_ray_cluster(cpus: int) -> tuple[subprocess.Popen, str]:
     """A local Ray started by another process (as a cluster someone else runs); its address."""
     code = textwrap.dedent(f"""
         import logging, sys, ray
-        ray.init(num_cpus={cpus}, include_dashboard=False, logging_level=logging.ERROR)
+        ray.init(address="local", num_cpus={cpus}, include_dashboard=False,
+                 logging_level=logging.ERROR)
         print(ray.get_runtime_context().gcs_address, flush=True)
         sys.stdin.read()  # until the benchmark closes our stdin
         ray.shutdown()
