@@ -59,6 +59,10 @@ MAX_HALVINGS = 10  # of the separation, when the region is full (pick_batch)
 # 2.19, projectile unchanged: not adopted. Separation 0.05 (trust region): via 1.78 / 2.06,
 # fold 2.26 / 2.09, projectile 0.55 / 1.23 / 1.41 / 1.06 (0.02: projectile 0.54 / 0.90 / 1.64 /
 # 1.19): 0.2 kept.
+# Session 3 (tuning seeds, model of 6fac24e): best_mixtures=128 (elite mixing's own candidates,
+# mixtures of the best tier alone, beside the topped-up ones when the best tier holds fewer than
+# k_min episodes): fold 100-111 total 9.168 against 9.159 (elite mixing 9.173), via 100-103 8.258
+# against 8.273, projectile 100-103 unchanged (4.150): not adopted (default 0).
 DEFAULT_REGION_CANDIDATES = 0  # trust-region Sobol points scored beside the mixtures
 DEFAULT_NOVEL = True  # the executed episodes count as earlier picks (mode top)
 DEFAULT_SATURATION: float | None = None  # p_top above which candidates are ranked by the mean
