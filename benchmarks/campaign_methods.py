@@ -19,8 +19,6 @@ campaign's dataset and saved model.
 
 from __future__ import annotations
 
-import contextlib
-from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -101,11 +99,11 @@ def qeubo_weights(campaign_dir: Path, n: int, seed: int, quick: bool = False) ->
     from botorch.optim import optimize_acqf
     from botorch.sampling import SobolQMCNormalSampler
 
-    from ordirl_batch.baselines.pairwise import PairwisePeer
+    from ordirl_batch.baselines.pairwise import PairwisePeer, numpy_global_seed
 
     fitted, box, Z, y = _latent(campaign_dir)
     keep = y >= 0
-    with _numpy_global_seed(seed):
+    with numpy_global_seed(seed):  # the posterior's MAP searches inside optimize_acqf too
         peer = PairwisePeer(seed).fit(Z[keep], y[keep])
         torch.manual_seed(seed)
         acq = qExpectedUtilityOfBestOption(
@@ -116,23 +114,6 @@ def qeubo_weights(campaign_dir: Path, n: int, seed: int, quick: bool = False) ->
                              raw_samples=32 if quick else 128,
                              options={"maxiter": 20 if quick else 50, "seed": seed})
     return fitted.decode(X.detach().numpy())[0]
-
-
-@contextlib.contextmanager
-def _numpy_global_seed(seed: int) -> Iterator[None]:
-    """Seed numpy's global generator inside the block, then restore it. BoTorch's
-    ``PairwiseGP`` starts each search for its utility's MAP (``_update``, at every evidence
-    evaluation of the fit and at the first posterior) from the win counts plus
-    ``0.05 * np.random.standard_normal``: numpy's global generator, which ``torch.manual_seed``
-    does not seed. Unseeded, two fits of the same pairs differed by ~1e-7 in the
-    hyperparameters, and ``optimize_acqf`` can turn that into another local optimum (session 2:
-    one batch of one seed moved by 1.1 between two runs)."""
-    state = np.random.get_state()
-    np.random.seed(seed % (1 << 32))
-    try:
-        yield
-    finally:
-        np.random.set_state(state)
 
 
 def baseline_batch(method: str, campaign_dir: Path, n: int, seed: int, iteration: int,

@@ -73,6 +73,20 @@ def test_same_data_same_result():
         np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-9)
 
 
+def test_pairwise_does_not_depend_on_numpys_global_generator():
+    # BoTorch's PairwiseGP draws its MAP search's start from np.random; the peer seeds it
+    X, y = _monotone_data(seed=3)
+    grid = np.linspace(0, 1, 7)[:, None]
+    out = []
+    for state in (1, 2):
+        np.random.seed(state)
+        before = np.random.get_state()[1].copy()
+        out.append(PairwisePeer(seed=2).fit(X, y).predict(grid))
+        np.testing.assert_array_equal(np.random.get_state()[1], before)  # restored
+    np.testing.assert_array_equal(out[0][0], out[1][0])
+    np.testing.assert_array_equal(out[0][1], out[1][1])
+
+
 @pytest.mark.parametrize("X,y,field", [
     (np.zeros((3, 1)), np.array([1, 1, 1]), "2 distinct tiers"),
     (np.array([[0.0], [np.nan]]), np.array([0, 1]), r"X\[1, 0\] = nan is not finite"),

@@ -46,7 +46,7 @@ def test_box_terms_against_quadrature_and_autograd(box):
     # inside the range the factor is ~0 and pulls nowhere; past C - 0.5 it pulls f back
     e = e.detach()
     assert -0.05 < float(e[0]) <= 0 and float(e[2]) < float(e[1]) < float(e[0])
-    assert float(gm[2]) < -1.0
+    assert float(gm.detach()[2]) < -1.0
 
 
 def test_no_box_adds_nothing():

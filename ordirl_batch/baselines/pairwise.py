@@ -9,6 +9,9 @@ utility has no fixed scale or offset.
 
 from __future__ import annotations
 
+import contextlib
+from collections.abc import Iterator
+
 import numpy as np
 import torch
 from botorch.fit import fit_gpytorch_mll
@@ -21,6 +24,23 @@ from gpytorch.priors import GammaPrior
 from ordirl_batch.baselines import check_xy, preference_pairs
 from ordirl_batch.errors import InputDataError
 from ordirl_batch.model.data import check_X
+
+
+@contextlib.contextmanager
+def numpy_global_seed(seed: int) -> Iterator[None]:
+    """Seed numpy's global generator inside the block, then restore it. BoTorch's
+    ``PairwiseGP`` starts each search for its utility's MAP (``_update``, at every evidence
+    evaluation of the fit and at the first posterior) from the win counts plus
+    ``0.05 * np.random.standard_normal``: numpy's global generator, which ``torch.manual_seed``
+    does not seed. Unseeded, two fits of the same pairs differed by ~1e-7 in the
+    hyperparameters, and an acquisition optimiser can turn that into another local optimum
+    (the campaign's qEUBO baseline, session 2: one batch of one seed moved by 1.1)."""
+    state = np.random.get_state()
+    np.random.seed(seed % (1 << 32))
+    try:
+        yield
+    finally:
+        np.random.set_state(state)
 
 
 class PairwisePeer:
@@ -42,12 +62,13 @@ class PairwisePeer:
             MaternKernel(nu=1.5, ard_num_dims=X.shape[1],
                          lengthscale_prior=GammaPrior(2.4, 2.7)),  # BoTorch's default prior
         ).to(torch.float64)
-        self.model_ = PairwiseGP(Xt, comp, likelihood=PairwiseLogitLikelihood(),
-                                 covar_module=kernel,
-                                 input_transform=Normalize(X.shape[1], bounds=bounds))
-        mll = PairwiseLaplaceMarginalLogLikelihood(self.model_.likelihood, self.model_)
-        fit_gpytorch_mll(mll)
-        self.model_.eval()
+        with numpy_global_seed(self.seed):  # construction runs the MAP search too
+            self.model_ = PairwiseGP(Xt, comp, likelihood=PairwiseLogitLikelihood(),
+                                     covar_module=kernel,
+                                     input_transform=Normalize(X.shape[1], bounds=bounds))
+            mll = PairwiseLaplaceMarginalLogLikelihood(self.model_.likelihood, self.model_)
+            fit_gpytorch_mll(mll)
+            self.model_.eval()
         self.d_ = X.shape[1]
         return self
 
@@ -55,6 +76,6 @@ class PairwisePeer:
         if not hasattr(self, "model_"):
             raise InputDataError("PairwisePeer: call fit before predict")
         X = check_X(X, self.d_, "predict", "PairwisePeer")
-        with torch.no_grad():
+        with torch.no_grad(), numpy_global_seed(self.seed):
             post = self.model_.posterior(torch.as_tensor(X))
             return post.mean[..., 0].numpy().copy(), post.variance[..., 0].numpy().copy()
