@@ -4,17 +4,26 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: install demo test lint bench screenshots clean
+.PHONY: install constraints demo test lint bench screenshots clean
 
-# torch is pinned to the CPU wheel (2.13.0) before anything else can pull a CUDA build.
-$(STAMP): pyproject.toml
+# torch is pinned to the CPU wheel (2.13.0) before anything else can pull a CUDA build; every other
+# package at the version of constraints.txt, the set the suite last passed on.
+$(STAMP): pyproject.toml constraints.txt
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet torch==2.13.0
-	$(BIN)/python -m pip install --quiet -e '.[dev,ray]'
+	$(BIN)/python -m pip install --quiet -e '.[dev,ray]' -c constraints.txt
 	touch $(STAMP)
 
 install: $(STAMP)
+
+# Move constraints.txt to the newest releases that pyproject.toml admits (torch stays 2.13.0);
+# run `make test` before committing it.
+constraints: $(STAMP)
+	$(BIN)/python -m pip install --quiet --upgrade --upgrade-strategy eager -e '.[dev,ray]' \
+		torch==2.13.0
+	{ sed -n '1,3p' constraints.txt; $(BIN)/python -m pip freeze --exclude-editable | \
+		grep -v '^torch=='; } > constraints.txt.new && mv constraints.txt.new constraints.txt
 
 # The demo's campaign is its own output: each run starts a new one.
 demo: $(STAMP)

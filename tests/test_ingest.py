@@ -195,4 +195,8 @@ def test_dtw_rows_do_not_depend_on_how_the_files_are_batched(make_logs, tmp_path
     assert a.read_manifest().dtw_reference == b.read_manifest().dtw_reference is not None
     Wa = np.stack(a.read_dataset()["weights"].to_numpy())
     Wb = np.stack(b.read_dataset()["weights"].to_numpy())
-    np.testing.assert_array_equal(Wa, Wb)
+    # Equal to rounding, not bit for bit: Eq. (9)'s solve takes a batch's episodes as one
+    # (T, N * d) right-hand side, and OpenBLAS rounds its product and solve differently for
+    # another N (numpy 2.4.6: rows up to 2e-13 apart for 4 episodes against 1 + 3; random
+    # data, promp.fit_weights alone, the same). The DTW reference above is exactly shared.
+    np.testing.assert_allclose(Wa, Wb, rtol=1e-11, atol=1e-12)

@@ -201,3 +201,14 @@ def test_teardown_runs_beside_the_caller_and_join_waits_and_reraises():
     t.start(fail)
     t.join(quiet=True)  # the caller's own error is the one that propagates
     t.join()  # nothing left
+
+
+def test_the_local_pool_does_not_fork_a_process_that_has_loaded_ray():
+    """Ray's gRPC threads and objects do not survive a fork: a forked worker crashed (SIGSEGV
+    in Ray's GcsClient destructor, a BrokenProcessPool in ``ingest``) when the ingesting process
+    had Ray initialised. Such a process starts its workers by ``spawn``; any other, by ``fork``."""
+    code = ("import ordirl_batch.ingest.pool as p; before = p._start_method(); import ray; "
+            "print(before, p._start_method())")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, env={**os.environ, "PYTHONPATH": str(REPO)})
+    assert out.stdout.split() == ["fork", "spawn"]

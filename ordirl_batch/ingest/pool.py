@@ -18,8 +18,10 @@ raise it; nothing else is returned, so the caller writes nothing.
 from __future__ import annotations
 
 import logging
+import multiprocessing
 import os
 import signal
+import sys
 import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
@@ -78,6 +80,16 @@ def _die_with_parent(parent: int) -> None:
     threading.Thread(target=watch, name="die-with-parent", daemon=True).start()
 
 
+def _start_method() -> str:
+    """How the local pool starts its workers: ``fork`` (nothing to import: a worker is ready at
+    once), unless this process has loaded Ray, whose gRPC threads and objects do not survive a
+    fork (a forked worker crashed in Ray's ``GcsClient`` destructor, SIGSEGV, when ``ingest``
+    ran in a process with Ray initialised): then ``spawn``, a fresh interpreter per worker that
+    imports only what it unpickles (~0.1 s). Both keep the ingest process as the workers' parent,
+    which ``_die_with_parent`` relies on (``forkserver`` would not)."""
+    return "spawn" if "ray" in sys.modules else "fork"
+
+
 def _local(fn, files: Sequence[Path], spec, workers: int,
            stats: dict | None = None) -> Iterator[tuple[int, list, object]]:
     """Yield ``(batch index, results, error)`` as batches complete (in order when serial)."""
@@ -90,7 +102,8 @@ def _local(fn, files: Sequence[Path], spec, workers: int,
             yield b, *_run_batch(fn, batch, spec)
         return
     pool = ProcessPoolExecutor(max_workers=workers, initializer=_die_with_parent,
-                               initargs=(os.getpid(),))
+                               initargs=(os.getpid(),),
+                               mp_context=multiprocessing.get_context(_start_method()))
     try:
         futures = {pool.submit(_run_batch, fn, batch, spec): b for b, batch in enumerate(batches)}
         pending = set(futures)
