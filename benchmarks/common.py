@@ -120,7 +120,7 @@ def write_results(out_dir: Path, name: str, payload: dict[str, Any]) -> Path:
     path = out_dir / f"{name}.json"
     payload = {"command": " ".join([Path(sys.argv[0]).name, *sys.argv[1:]]),
                "written_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
-               "git_commit": _git_commit(), **payload}
+               "git_commit": _git_commit(), "versions": versions(), **payload}
     write_json(path, json.loads(json.dumps(payload, default=_jsonable)))
     return path
 
@@ -134,6 +134,26 @@ def _git_commit() -> str | None:
                               capture_output=True, text=True, check=True).stdout.strip()
     except (OSError, subprocess.CalledProcessError):
         return None
+
+
+# The packages whose release can move a figure (numerics, decoding, engines, the peers' stack).
+VERSIONED = ("numpy", "scipy", "torch", "gpytorch", "botorch", "linear_operator", "polars",
+             "mcap", "mcap-ros2-support", "zstandard", "dtaidistance", "pybullet", "ray")
+
+
+def versions() -> dict[str, str | None]:
+    """Python's and :data:`VERSIONED` packages' versions in this environment (None: absent), so
+    that a saved figure says what it was measured with (``constraints.txt`` pins them)."""
+    import platform
+    from importlib import metadata
+
+    out: dict[str, str | None] = {"python": platform.python_version()}
+    for name in VERSIONED:
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[name] = None
+    return out
 
 
 def _jsonable(o: Any) -> Any:

@@ -42,7 +42,7 @@ import numpy as np
 if __package__ in (None, ""):
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from benchmarks.common import setup_numerics  # noqa: E402
+from benchmarks.common import setup_numerics, versions  # noqa: E402
 from benchmarks.fit_families import (  # noqa: E402
     FAMILIES,
     Instance,
@@ -449,6 +449,7 @@ def main(argv: list[str] | None = None) -> dict:
         print("speed:", json.dumps({k: v for k, v in sp.items()}, indent=1), flush=True)
         result["speed"] = sp
     result["total_s"] = time.perf_counter() - t_start
+    result["versions"] = versions()
     if not args.quick:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(json.dumps(result, indent=1, default=float) + "\n")

@@ -83,3 +83,19 @@ def test_no_benchmark_sets_torch_threads_for_good():
                     and node.func.attr == "set_num_threads"):
                 calls.append(f"{path.name}:{node.lineno}")
     assert len(calls) == 2 and all(c.startswith("common.py:") for c in calls), calls
+
+
+def test_saved_figures_say_which_versions_measured_them(tmp_path, monkeypatch):
+    import json
+
+    import numpy as np
+
+    from benchmarks import common
+
+    monkeypatch.setattr(common, "VERSIONED", ("numpy", "no-such-package-ordirl"))
+    path = common.write_results(tmp_path, "x", {"figure": 1.0})
+    saved = json.loads(path.read_text())
+    assert saved["figure"] == 1.0
+    assert saved["versions"]["numpy"] == np.__version__
+    assert saved["versions"]["no-such-package-ordirl"] is None
+    assert saved["versions"]["python"].count(".") == 2
