@@ -5,8 +5,8 @@
 
 from __future__ import annotations
 
+import argparse
 import json
-import sys
 from pathlib import Path
 
 RESULTS = Path(__file__).resolve().parent / "results"
@@ -70,8 +70,13 @@ def table(path: Path) -> str:
 
 
 def main(argv: list[str] | None = None) -> None:
-    paths = [Path(p) for p in (argv if argv is not None else sys.argv[1:])] or sorted(
-        RESULTS.glob("campaign_*.json"))
+    parser = argparse.ArgumentParser(description="The campaign benchmark's markdown tables.")
+    parser.add_argument("paths", nargs="*", type=Path,
+                        help="campaign_<family>.json files (default: benchmarks/results/)")
+    paths = parser.parse_args(argv).paths or sorted(RESULTS.glob("campaign_*.json"))
+    missing = [p for p in paths if not p.is_file()]
+    if missing:
+        parser.error(f"no such file: {missing[0]}")
     print("\n\n".join(table(p) for p in paths))
 
 
