@@ -9,6 +9,7 @@ import contextlib
 import functools
 import json
 import os
+import platform
 import sys
 import time
 from collections.abc import Callable, Iterator, Sequence
@@ -142,9 +143,9 @@ VERSIONED = ("numpy", "scipy", "torch", "gpytorch", "botorch", "linear_operator"
 
 
 def versions() -> dict[str, str | None]:
-    """Python's and :data:`VERSIONED` packages' versions in this environment (None: absent), so
-    that a saved figure says what it was measured with (``constraints.txt`` pins them)."""
-    import platform
+    """Python's and :data:`VERSIONED` packages' versions in this environment (None: absent), the
+    CPU and numpy's BLAS kernels, so that a saved figure says what it was measured with
+    (``constraints.txt`` pins the packages)."""
     from importlib import metadata
 
     out: dict[str, str | None] = {"python": platform.python_version()}
@@ -153,7 +154,30 @@ def versions() -> dict[str, str | None]:
             out[name] = metadata.version(name)
         except metadata.PackageNotFoundError:
             out[name] = None
+    out["cpu"], out["blas"] = _cpu(), _blas()
     return out
+
+
+def _cpu() -> str | None:
+    """The CPU's model name (Linux), which picks the BLAS kernels and so the last bits of a
+    result: one seed's closed-loop campaign differs from machine to machine, not from run to run."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.partition(":")[2].strip()
+    except OSError:
+        pass
+    return platform.processor() or None
+
+
+def _blas() -> str | None:
+    """numpy's BLAS and the kernel family it chose for this CPU (threadpoolctl)."""
+    from threadpoolctl import threadpool_info  # numpy, imported above, has loaded its BLAS
+
+    for lib in threadpool_info():
+        if lib.get("user_api") == "blas" and "numpy" in lib.get("filepath", ""):
+            return f"{lib.get('internal_api')} {lib.get('version')} {lib.get('architecture')}"
+    return None
 
 
 def _jsonable(o: Any) -> Any:
