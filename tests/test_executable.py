@@ -31,7 +31,7 @@ from ordirl_batch.propose import preflight
 from ordirl_batch.propose.config import ProposeConfig
 from ordirl_batch.propose.decode import Timing
 from ordirl_batch.propose.export import controller_layout, write_iteration
-from ordirl_batch.propose.motion import ExecutionOptions, plan
+from ordirl_batch.propose.motion import ExecutionOptions, path_samples, plan
 from ordirl_batch.propose.record import parse_proposal_record
 from ordirl_batch.propose.stage import propose
 
@@ -124,15 +124,32 @@ def test_trajectory_velocities_are_the_analytic_promp_derivative(proposed):
     fitted = load_model(root)
     for p in report.proposals:
         (tr,) = read_trajectories(p.path)
+        rec = parse_proposal_record(read_episode(p.path).metadata[PROPOSAL_METADATA])
         W, _ = fitted.decode(np.array(p.z)[None])
-        D = tr.time_from_start_ns[-1] * 1e-9
-        s = promp.phase_grid(tr.positions.shape[0])
+        n = path_samples(tr.time_from_start_ns, rec.stop_s)  # the path; then the stop
+        D = tr.time_from_start_ns[n - 1] * 1e-9
+        s = promp.phase_grid(n)
         Y, V, A = promp.trajectory_derivatives(W, manifest.n_basis, manifest.n_dofs, s, D)
-        inside = ~np.any(np.abs(tr.positions - Y[0]) > 1e-9, axis=1)  # samples not clipped
+        inside = ~np.any(np.abs(tr.positions[:n] - Y[0]) > 1e-9, axis=1)  # samples not clipped
         assert inside.sum() > 10
-        np.testing.assert_allclose(tr.velocities[inside], V[0][inside], rtol=1e-9, atol=1e-12)
-        np.testing.assert_allclose(tr.accelerations[inside], A[0][inside], rtol=1e-9,
+        np.testing.assert_allclose(tr.velocities[:n][inside], V[0][inside], rtol=1e-9,
                                    atol=1e-12)
+        np.testing.assert_allclose(tr.accelerations[:n][inside], A[0][inside], rtol=1e-9,
+                                   atol=1e-12)
+        # The stop: from the path's last velocity to rest, at a uniform deceleration within
+        # the acceleration limits, ending at rest (what joint_trajectory_controller accepts).
+        v_end, stop_v = V[0][-1], tr.velocities[n:]
+        assert n < tr.positions.shape[0] and np.abs(v_end).max() > 1e-3
+        np.testing.assert_array_equal(tr.velocities[-1], 0.0)
+        np.testing.assert_array_equal(tr.accelerations[-1], 0.0)
+        T = rec.stop_s
+        tau = (tr.time_from_start_ns[n:] * 1e-9 - D)[:, None]
+        np.testing.assert_allclose(stop_v[:-1], (v_end * (1 - tau / T))[:-1], rtol=1e-9,
+                                   atol=1e-12)
+        acc_limit = np.array([np.inf if a is None else a
+                              for a in rec.joint_limits["acceleration"]])
+        assert np.all(np.abs(tr.accelerations[n:]) <= acc_limit * (1 + 1e-9))
+        assert not any("still moving" in w for w in p.preflight.warnings)
 
 
 def test_low_urdf_velocity_limit_slows_the_proposal_and_keeps_its_path(
@@ -156,11 +173,13 @@ def test_low_urdf_velocity_limit_slows_the_proposal_and_keeps_its_path(
         # slowed: the peak velocity is at most the limit, the duration stretched by the factor
         assert np.abs(tb.velocities).max() <= slow_v * (1 + 1e-6)  # float32 on the wire
         assert np.abs(tb.velocities).max() > 0.9 * slow_v  # and not slowed far more than needed
-        Da, Db = ta.time_from_start_ns[-1], tb.time_from_start_ns[-1]
+        na = path_samples(ta.time_from_start_ns, ra.stop_s)  # the paths, without their stops
+        nb = path_samples(tb.time_from_start_ns, rb.stop_s)
+        Da, Db = ta.time_from_start_ns[na - 1], tb.time_from_start_ns[nb - 1]
         assert Db / Da == pytest.approx(rb.time_scale, rel=1e-9)
         # the path is unchanged: the same ProMP weights fit both, sampled at different rates
-        np.testing.assert_allclose(promp.fit_weights(tb.positions, n_basis, ridge=0.0),
-                                   promp.fit_weights(ta.positions, n_basis, ridge=0.0),
+        np.testing.assert_allclose(promp.fit_weights(tb.positions[:nb], n_basis, ridge=0.0),
+                                   promp.fit_weights(ta.positions[:na], n_basis, ridge=0.0),
                                    atol=1e-9)
         assert all(j.velocity_share <= 1 + 1e-6 for j in b.preflight.joints)  # rounding
 
@@ -194,7 +213,9 @@ def test_preflight_distance_is_zero_for_a_decoded_training_episode(fresh_campaig
         w = np.asarray(df["weights"][k].to_list())
         m = plan(w, manifest.n_basis, manifest.n_dofs, timing, limits)
         rep = preflight.report("x", manifest.channels, m.t_ns * 1e-9, m.positions,
-                               m.velocities, m.accelerations, limits, m.time_scale, demos)
+                               m.velocities, m.accelerations, limits, m.time_scale, demos,
+                               stop_steps=m.stop_steps)
+        assert m.stop_steps > 0 and rep.end_velocity == 0.0
         assert rep.nearest_demo == df["episode_id"][k]
         assert rep.demo_distance < 1e-6 * rep.demo_spread
         assert rep.start_offset < 1e-6 and not any("starts" in w for w in rep.warnings)
@@ -305,10 +326,12 @@ def test_strict_check_names_the_joint_and_kind():
         check_strict("p", w, B, ("a", "b"), timing, lim_pos)
     m = plan(w, B, d, timing, lim_pos)
     assert m.clipped.tolist() == [True, False] and m.positions[:, 0].max() == 0.5
-    raw = promp.trajectory(w, B, d, n_steps=m.positions.shape[0])[0, :, 0]
+    n = m.positions.shape[0] - m.stop_steps  # the path; then its stop, held at the limit here
+    raw = promp.trajectory(w, B, d, n_steps=n)[0, :, 0]
     beyond = raw > 0.5 + 1e-9
-    assert beyond.sum() > 5 and np.all(m.velocities[beyond, 0] == 0)
-    assert np.all(m.velocities[~beyond, 0] > 0)
+    assert beyond.sum() > 5 and np.all(m.velocities[:n][beyond, 0] == 0)
+    assert np.all(m.velocities[:n][~beyond, 0] > 0)
+    assert np.all(m.positions[n:, 0] == 0.5) and np.all(m.velocities[n:] == 0)
 
 
 def test_one_joint_trajectory_per_arm(tmp_path):
@@ -429,3 +452,27 @@ def test_controller_topic_option(fitted_campaign_template, tmp_path):
     assert tr.topic == "/arm/jtc/joint_trajectory"
     batch = json.loads((Campaign(root).iteration_dir(1) / "manifest.json").read_text())
     assert list(batch["controllers"]) == ["/arm/jtc/joint_trajectory"]
+
+
+def test_the_stop_brings_each_joint_to_rest_in_the_fewest_samples_within_its_limit():
+    from ordirl_batch.propose.motion import stop
+
+    q, v, a, rate = np.array([0.3, -1.0, 2.0]), np.array([0.12, -0.3, 0.0]), \
+        np.array([1.0, 1.0, 1.0]), 100.0
+    Y, V, A = stop(q, v, a, rate)
+    n = Y.shape[0]
+    assert n == 30  # max |v| / a = 0.3 s: 30 samples; 29 would need 0.3 / 0.29 > 1
+    T = n / rate
+    np.testing.assert_allclose(Y[-1], q + v * T / 2, atol=1e-15)  # the distance v T / 2
+    np.testing.assert_array_equal(V[-1], 0.0)
+    np.testing.assert_array_equal(A[-1], 0.0)
+    np.testing.assert_allclose(A[:-1], np.broadcast_to(-v / T, (n - 1, 3)), atol=1e-15)
+    assert np.all(np.abs(A) <= a + 1e-12)
+    # Positions follow the velocities (trapezoidal integration of a linear ramp is exact).
+    steps = np.diff(np.vstack([q, Y]), axis=0)
+    np.testing.assert_allclose(steps, 0.5 * (np.vstack([v, V])[:-1] + V) / rate, atol=1e-15)
+    np.testing.assert_array_equal(Y[:, 2], 2.0)  # a joint at rest stays put
+    assert stop(q, np.zeros(3), a, rate)[0].shape == (0, 3)  # at rest already: no stop
+    # path_samples finds the path again from the written times and the stop's duration.
+    t_ns = np.round(np.arange(50 + n) * 1e9 / rate).astype(np.int64)
+    assert path_samples(t_ns, T) == 50 and path_samples(t_ns, None) == 50 + n

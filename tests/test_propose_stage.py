@@ -8,7 +8,6 @@ import json
 import numpy as np
 import pytest
 
-from ordirl_batch import promp
 from ordirl_batch.campaign import Campaign
 from ordirl_batch.constants import PROPOSAL_METADATA
 from ordirl_batch.errors import CampaignError
@@ -16,6 +15,7 @@ from ordirl_batch.io.mcap_reader import read_episode
 from ordirl_batch.propose.config import ProposeConfig
 from ordirl_batch.propose.record import parse_proposal_record
 from ordirl_batch.propose.stage import propose
+from tests.fixtures.motion import expected_motion
 
 FAST = dict(n=3, progress=False)
 
@@ -44,13 +44,12 @@ def test_proposals_are_the_decoded_latent_points_clipped_to_the_data_range(fresh
         assert np.all(z >= box["lower"]) and np.all(z <= box["upper"])
         W, _ = fitted.decode(z)
         rec = parse_proposal_record(read_episode(p.path).metadata[PROPOSAL_METADATA])
-        # The decoded curve at the demos' rate; a proposal slowed down (time_scale > 1, #16)
-        # has more samples of the same curve.
-        assert (Y.shape[0] == n_steps) == (rec.time_scale == 1.0)
-        expect = np.clip(promp.trajectory(W, manifest.n_basis, manifest.n_dofs, Y.shape[0])[0],
-                         lo, hi)
-        np.testing.assert_allclose(Y, expect, atol=1e-12)
-        raw = promp.trajectory(W, manifest.n_basis, manifest.n_dofs, Y.shape[0])[0]
+        # The decoded curve at the demos' rate, then the stop that ends it at rest; a proposal
+        # slowed down (time_scale > 1, #16) has more samples of the same curve.
+        raw, _, n_path = expected_motion(W, manifest.n_basis, manifest.n_dofs,
+                                         read_episode(p.path).t, rec.stop_s)
+        assert (n_path == n_steps) == (rec.time_scale == 1.0) and rec.stop_s > 0
+        np.testing.assert_allclose(Y, np.clip(raw, lo, hi), atol=1e-12)
         assert rec.clipped == bool(np.any((raw < lo - 1e-9) | (raw > hi + 1e-9)))
         assert rec.limits == "data" and rec.model_hash == fitted.model_hash
 
@@ -107,7 +106,8 @@ def test_urdf_limits_clip_a_joint_driven_past_one_and_iteration_numbering(fresh_
     for p, Y in zip(report.proposals, positions(report), strict=True):
         rec = parse_proposal_record(read_episode(p.path).metadata[PROPOSAL_METADATA])
         W, _ = fitted.decode(np.array(p.z)[None])
-        raw = promp.trajectory(W, manifest.n_basis, manifest.n_dofs, Y.shape[0])[0]
+        raw, _, _ = expected_motion(W, manifest.n_basis, manifest.n_dofs,
+                                    read_episode(p.path).t, rec.stop_s)
         past = raw[:, j] > 1.0 + 1e-9
         n_past += bool(past.any())
         # The decoded curve, clipped to the URDF's limits: at exactly 1.0 where it went past.

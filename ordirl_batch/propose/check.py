@@ -19,6 +19,7 @@ from ordirl_batch.errors import McapInputError
 from ordirl_batch.io.trajectory_reader import read_metadata, read_trajectories
 from ordirl_batch.propose import limits as joint_limits
 from ordirl_batch.propose import preflight
+from ordirl_batch.propose.motion import path_samples
 from ordirl_batch.propose.record import parse_proposal_record
 
 
@@ -74,8 +75,9 @@ def check_file(path: str | Path, campaign: str | Path | None = None,
     episode = record.episode_id if record is not None else path.stem
     scale = record.time_scale if record is not None and record.time_scale is not None else 1.0
     clipped = record.clipped_channels if record is not None else ()
+    stop_steps = t.shape[0] - path_samples(t, record.stop_s if record is not None else None)
     return preflight.report(episode, channels, t * 1e-9, Y, V, A, limits, scale, demos,
-                            clipped, start_tolerance)
+                            clipped, start_tolerance, stop_steps=stop_steps)
 
 
 def near_limit_of(path: str | Path) -> np.ndarray | None:

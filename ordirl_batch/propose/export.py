@@ -179,7 +179,8 @@ def make_executable(episode_ids: Sequence[str], W: np.ndarray, manifest: Manifes
         report = preflight.report(eid, channels, m.t_ns * 1e-9, m.positions, m.velocities,
                                   m.accelerations, limits, m.time_scale, demos, clipped,
                                   options.start_tolerance,
-                                  controller=manifest.schema_name == JOINT_STATE_SCHEMA)
+                                  controller=manifest.schema_name == JOINT_STATE_SCHEMA,
+                                  stop_steps=m.stop_steps)
         out.append(Executable(m, report))
     return out
 

@@ -10,6 +10,21 @@ The path is the ProMP curve of Eq. (9) in phase, ``y(s)``, ``s in [0, 1]``. Run 
 then rounds the duration up to a whole sample at the demos' rate, so the path is unchanged and
 every peak is at most its limit. Positions beyond the position limits are clipped (and flagged);
 where a joint is clipped its velocity and acceleration are 0.
+
+The ProMP curve ends while still moving: the demonstrations were trimmed where their speed fell
+below 5% of its peak (``ingest.align.moving_span``), so the curve's last velocity is about that
+(0.1-0.15 rad/s on the sample logs), and ``joint_trajectory_controller`` (Iron and later)
+refuses a trajectory that ends moving. So every motion ends with a stop: each joint brakes at
+a constant deceleration from its last velocity ``v`` to rest over one common time ``T``, the
+shortest whole number of samples in which no joint decelerates faster than its acceleration
+limit (``T >= max_j |v_j| / a_j``):
+
+    q(t) = q_end + v t - v t^2 / (2 T),  qdot(t) = v (1 - t / T),  qddot = -v / T,  0 < t <= T
+
+so each joint moves on by ``v T / 2`` (about a millimetre-radian at the sample logs' speeds).
+The samples of the stop are below ingest's still threshold, which trims them off again when the
+execution is read back. A joint without an acceleration limit brakes at the path's own peak
+acceleration.
 """
 
 from __future__ import annotations
@@ -70,6 +85,8 @@ class Motion:
         clipped: ``(d,)`` which joints were clipped to their position limits.
         peak_velocity, peak_acceleration: ``(d,)`` magnitudes of the path as run (before
             clipping), on a fine phase grid.
+        stop_steps: how many of the last samples are the stop that brings the path to rest
+            (see the module doc; 0 when it ends at rest).
     """
 
     t_ns: np.ndarray
@@ -80,10 +97,55 @@ class Motion:
     clipped: np.ndarray
     peak_velocity: np.ndarray
     peak_acceleration: np.ndarray
+    stop_steps: int = 0
 
     @property
     def duration_s(self) -> float:
         return float(self.t_ns[-1]) * 1e-9
+
+    @property
+    def stop_s(self) -> float:
+        """The duration of the stop at the end (0: the path ends at rest)."""
+        if self.stop_steps == 0:
+            return 0.0
+        return float(self.t_ns[-1] - self.t_ns[-1 - self.stop_steps]) * 1e-9
+
+
+def path_samples(t_ns: np.ndarray, stop_s: float | None) -> int:
+    """How many of a written motion's samples (times ``t_ns``, ``(T,)``) are its path; the rest
+    are the stop of ``stop_s`` seconds (a proposal record's ``stop_s``; None or 0: no stop)."""
+    t_ns = np.asarray(t_ns)
+    if not stop_s or t_ns.shape[0] < 2:
+        return int(t_ns.shape[0])
+    half_step = 0.5 * float(np.median(np.diff(t_ns)))
+    return int(np.count_nonzero(t_ns <= t_ns[-1] - stop_s * 1e9 + half_step))
+
+
+def stop(q: np.ndarray, v: np.ndarray, a: np.ndarray,
+         rate_hz: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The stop after a path's last sample (module doc): positions, velocities and
+    accelerations ``(n, d)`` at the ``n`` samples ``1 / rate_hz`` apart that follow it.
+
+    Args:
+        q, v: ``(d,)`` the last position and velocity.
+        a: ``(d,)`` the deceleration each joint may use, ``> 0`` where ``v != 0``.
+
+    ``n`` is the fewest samples in which ``|v_j| / (n / rate_hz) <= a_j`` for every joint; the
+    last sample is at rest (velocity and acceleration 0). ``n = 0`` when ``v`` is 0.
+    """
+    moving = v != 0.0
+    if not moving.any():
+        empty = np.zeros((0, q.shape[0]))
+        return empty, empty, empty
+    T_min = float(np.max(np.abs(v[moving]) / a[moving]))
+    n = max(1, math.ceil(T_min * rate_hz - 1e-9))
+    T = n / rate_hz
+    t = (np.arange(1, n + 1) / rate_hz)[:, None]  # (n, 1)
+    Y = q[None] + v[None] * t - v[None] * t**2 / (2.0 * T)
+    V = v[None] * (1.0 - t / T)
+    A = np.broadcast_to(-v[None] / T, V.shape).copy()
+    V[-1], A[-1] = 0.0, 0.0  # at rest
+    return Y, V, A
 
 
 def required_scale(w: np.ndarray, n_basis: int, n_dofs: int, duration_s: float,
@@ -116,15 +178,21 @@ def plan(w: np.ndarray, n_basis: int, n_dofs: int, timing: Timing,
     if k > 1.0:
         n_steps = math.ceil(k * D0 * rate - 1e-9) + 1  # round up: never faster than needed
     D = (n_steps - 1) / rate
-    t_ns = np.round(np.arange(n_steps) * (1e9 / rate)).astype(np.int64)
     Y, V, A = (a[0] for a in promp.trajectory_derivatives(w, n_basis, n_dofs,
                                                            promp.phase_grid(n_steps), D))
     _, Vf, Af = promp.trajectory_derivatives(w, n_basis, n_dofs, promp.phase_grid(PEAK_GRID), D)
+    peak_v, peak_a = np.abs(Vf[0]).max(axis=0), np.abs(Af[0]).max(axis=0)
+    # The stop (module doc): at each joint's acceleration limit, or without one at the path's
+    # own peak acceleration (never below the speed it must lose over the path's duration).
+    brake = np.where(np.isfinite(limits.acceleration), limits.acceleration,
+                     max(float(peak_a.max()), float(np.abs(V[-1]).max()) / D))
+    Ys, Vs, As = stop(Y[-1], V[-1], brake, rate)
+    Y, V, A = np.vstack([Y, Ys]), np.vstack([V, Vs]), np.vstack([A, As])
+    t_ns = np.round(np.arange(Y.shape[0]) * (1e9 / rate)).astype(np.int64)
     clipped_Y, clipped = limits.clip(Y[None])
     at_limit = np.abs(clipped_Y[0] - Y) > 1e-9  # (T, d)
     V, A = np.where(at_limit, 0.0, V), np.where(at_limit, 0.0, A)
-    return Motion(t_ns, clipped_Y[0], V, A, D / D0, clipped[0], np.abs(Vf[0]).max(axis=0),
-                  np.abs(Af[0]).max(axis=0))
+    return Motion(t_ns, clipped_Y[0], V, A, D / D0, clipped[0], peak_v, peak_a, Ys.shape[0])
 
 
 def check_strict(episode_id: str, w: np.ndarray, n_basis: int, channels: tuple[str, ...],

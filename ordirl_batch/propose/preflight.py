@@ -138,7 +138,7 @@ def report(episode_id: str, channels: Sequence[str], t_s: np.ndarray, positions:
            velocities: np.ndarray, accelerations: np.ndarray, limits: JointLimits,
            time_scale: float, demos: DemoSet | None, clipped: Sequence[str] = (),
            start_tolerance: float = DEFAULT_START_TOLERANCE,
-           controller: bool = True) -> Preflight:
+           controller: bool = True, stop_steps: int = 0) -> Preflight:
     """The pre-flight report of one proposal's motion.
 
     Args:
@@ -149,6 +149,8 @@ def report(episode_id: str, channels: Sequence[str], t_s: np.ndarray, positions:
         clipped: names of the joints clipped to their position limits.
         controller: the motion goes to a joint_trajectory_controller (a joint campaign; a pose
             campaign's channels are an end-effector path).
+        stop_steps: the last samples that are the stop bringing the path to rest
+            (``motion.stop``): left out of the refit, as ingest trims them from the execution.
     """
     Y, V, A = (np.asarray(a, dtype=np.float64) for a in (positions, velocities, accelerations))
     pv, pa = np.abs(V).max(axis=0), np.abs(A).max(axis=0)
@@ -163,7 +165,8 @@ def report(episode_id: str, channels: Sequence[str], t_s: np.ndarray, positions:
     if demos is not None:
         # The executed path's weights, Eq. (9); a near-zero ridge (the samples far outnumber the
         # basis) so that a path in the basis span gets its own weights back, not shrunk ones.
-        w = promp.fit_weights(Y, demos.n_basis, ridge=REFIT_RIDGE)[0]
+        path = Y[:Y.shape[0] - stop_steps] if 0 < stop_steps < Y.shape[0] - 1 else Y
+        w = promp.fit_weights(path, demos.n_basis, ridge=REFIT_RIDGE)[0]
         d_all = _rms_distance(demos.W, w[None])
         i = int(np.argmin(d_all))
         nearest, dist, spread = demos.episode_ids[i], float(d_all[i]), demos.spread

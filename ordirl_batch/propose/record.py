@@ -54,6 +54,7 @@ class ProposalRecord:
     clipped_channels: tuple[str, ...] = ()
     limits: str | None = None
     time_scale: float | None = None  # the uniform slow-down applied (1: none)
+    stop_s: float | None = None  # the stop that ends the motion at rest (propose.motion)
     joint_limits: Mapping[str, Any] | None = None
     p_top: float | None = None  # probability of the top tier under the fitted model
 
@@ -93,6 +94,8 @@ class ProposalRecord:
             out["limits"] = self.limits
         if self.time_scale is not None:
             out["time_scale"] = repr(float(self.time_scale))
+        if self.stop_s is not None:
+            out["stop_s"] = repr(float(self.stop_s))
         if self.joint_limits is not None:
             out["joint_limits"] = json.dumps(self.joint_limits)
         if self.p_top is not None:
@@ -172,6 +175,8 @@ class Proposal:
         entry |= {"clipped": r.clipped, "clipped_channels": list(r.clipped_channels)}
         if r.time_scale is not None:
             entry["time_scale"] = r.time_scale
+        if r.stop_s is not None:
+            entry["stop_s"] = r.stop_s
         return entry | {"csv": r.csv_file, "preflight": self.preflight.to_json()}
 
 
@@ -198,6 +203,8 @@ def parse_proposal_record(record: Mapping[str, str],
         lam = float(record["lambda"]) if record.get("lambda") else None
         field = "time_scale"
         scale = float(record["time_scale"]) if "time_scale" in record else None
+        field = "stop_s"
+        stop_s = float(record["stop_s"]) if "stop_s" in record else None
         field = "joint_limits"
         table = json.loads(record["joint_limits"]) if "joint_limits" in record else None
         if table is not None and not isinstance(table, dict):
@@ -211,4 +218,4 @@ def parse_proposal_record(record: Mapping[str, str],
         believed_tier=int(record["believed_tier"]) if "believed_tier" in record else None,
         lambda_=lam, seed=int(record["seed"]) if "seed" in record else None,
         clipped_channels=tuple(str(c) for c in channels), limits=record.get("limits"),
-        time_scale=scale, joint_limits=table, p_top=ptop, **values)
+        time_scale=scale, stop_s=stop_s, joint_limits=table, p_top=ptop, **values)
