@@ -34,6 +34,7 @@ from ordirl_batch.propose.export import controller_layout, write_iteration
 from ordirl_batch.propose.motion import ExecutionOptions, path_samples, plan
 from ordirl_batch.propose.record import parse_proposal_record
 from ordirl_batch.propose.stage import propose
+from tests.fixtures.motion import expected_motion
 
 FAST = dict(n=2, progress=False)
 
@@ -124,6 +125,34 @@ def test_trajectory_velocities_are_the_analytic_promp_derivative(proposed):
     fitted = load_model(root)
     for p in report.proposals:
         (tr,) = read_trajectories(p.path)
+        W, _ = fitted.decode(np.array(p.z)[None])
+        D = tr.time_from_start_ns[-1] * 1e-9
+        s = promp.phase_grid(tr.positions.shape[0])
+        Y, V, A = promp.trajectory_derivatives(W, manifest.n_basis, manifest.n_dofs, s, D)
+        inside = ~np.any(np.abs(tr.positions - Y[0]) > 1e-9, axis=1)  # samples not clipped
+        assert inside.sum() > 10
+        np.testing.assert_allclose(tr.velocities[inside], V[0][inside], rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(tr.accelerations[inside], A[0][inside], rtol=1e-9,
+                                   atol=1e-12)
+        # Without --stop-at-rest the path ends moving, and the pre-flight says so.
+        assert np.abs(tr.velocities[-1]).max() > 1e-3
+        assert any("still moving" in w and "--stop-at-rest" in w for w in p.preflight.warnings)
+
+
+def test_stop_at_rest_ends_every_proposal_at_rest_within_the_limits(fitted_campaign_template,
+                                                                    tmp_path):
+    """``--stop-at-rest``: the path as without it, then each joint decelerating uniformly from
+    the path's last velocity to rest (closed form, tests/fixtures/motion.py) within its
+    acceleration limit; the last point at rest, so no "still moving" warning."""
+    from ordirl_batch.model.stage import load_model
+
+    root = campaign_copy(fitted_campaign_template, tmp_path, "stop")
+    manifest = Campaign(root).read_manifest()
+    fitted = load_model(root)
+    report = propose(root, ProposeConfig(mode="exploit", seed=4,
+                                         execution=ExecutionOptions(stop_at_rest=True), **FAST))
+    for p in report.proposals:
+        (tr,) = read_trajectories(p.path)
         rec = parse_proposal_record(read_episode(p.path).metadata[PROPOSAL_METADATA])
         W, _ = fitted.decode(np.array(p.z)[None])
         n = path_samples(tr.time_from_start_ns, rec.stop_s)  # the path; then the stop
@@ -150,6 +179,13 @@ def test_trajectory_velocities_are_the_analytic_promp_derivative(proposed):
                               for a in rec.joint_limits["acceleration"]])
         assert np.all(np.abs(tr.accelerations[n:]) <= acc_limit * (1 + 1e-9))
         assert not any("still moving" in w for w in p.preflight.warnings)
+        raw, _, n_path = expected_motion(W, manifest.n_basis, manifest.n_dofs,
+                                         tr.time_from_start_ns * 1e-9, rec.stop_s)
+        lo, hi = (np.array(rec.joint_limits[k], dtype=float) for k in ("lower", "upper"))
+        assert n_path == n
+        np.testing.assert_allclose(tr.positions, np.clip(raw, lo, hi), atol=1e-12)
+    entries = json.loads((report.directory / "manifest.json").read_text())["proposals"]
+    assert len(entries) == len(report.proposals) and all(e["stop_s"] > 0 for e in entries)
 
 
 def test_low_urdf_velocity_limit_slows_the_proposal_and_keeps_its_path(
@@ -212,6 +248,11 @@ def test_preflight_distance_is_zero_for_a_decoded_training_episode(fresh_campaig
     for k in (0, 5):
         w = np.asarray(df["weights"][k].to_list())
         m = plan(w, manifest.n_basis, manifest.n_dofs, timing, limits)
+        rep = preflight.report("x", manifest.channels, m.t_ns * 1e-9, m.positions,
+                               m.velocities, m.accelerations, limits, m.time_scale, demos)
+        assert m.stop_steps == 0 and rep.end_velocity > 0.0
+        # With the stop, the refit leaves it out (as ingest trims it): the same distance.
+        m = plan(w, manifest.n_basis, manifest.n_dofs, timing, limits, stop_at_rest=True)
         rep = preflight.report("x", manifest.channels, m.t_ns * 1e-9, m.positions,
                                m.velocities, m.accelerations, limits, m.time_scale, demos,
                                stop_steps=m.stop_steps)
@@ -476,3 +517,14 @@ def test_the_stop_brings_each_joint_to_rest_in_the_fewest_samples_within_its_lim
     # path_samples finds the path again from the written times and the stop's duration.
     t_ns = np.round(np.arange(50 + n) * 1e9 / rate).astype(np.int64)
     assert path_samples(t_ns, T) == 50 and path_samples(t_ns, None) == 50 + n
+
+
+def test_stop_at_rest_option_of_the_command(fitted_campaign_template, tmp_path):
+    root = campaign_copy(fitted_campaign_template, tmp_path, "camp")
+    run("propose", "--campaign", root, "--n", "2", "--mode", "exploit", "--stop-at-rest")
+    files = sorted(Campaign(root).iteration_dir(1).glob("*.mcap"))
+    assert len(files) == 2
+    for f in files:
+        (tr,) = read_trajectories(f)
+        rec = parse_proposal_record(read_episode(f).metadata[PROPOSAL_METADATA])
+        assert rec.stop_s > 0 and np.all(tr.velocities[-1] == 0)

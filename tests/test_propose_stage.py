@@ -44,11 +44,12 @@ def test_proposals_are_the_decoded_latent_points_clipped_to_the_data_range(fresh
         assert np.all(z >= box["lower"]) and np.all(z <= box["upper"])
         W, _ = fitted.decode(z)
         rec = parse_proposal_record(read_episode(p.path).metadata[PROPOSAL_METADATA])
-        # The decoded curve at the demos' rate, then the stop that ends it at rest; a proposal
+        # The decoded curve at the demos' rate (no stop by default: --stop-at-rest); a proposal
         # slowed down (time_scale > 1, #16) has more samples of the same curve.
         raw, _, n_path = expected_motion(W, manifest.n_basis, manifest.n_dofs,
                                          read_episode(p.path).t, rec.stop_s)
-        assert (n_path == n_steps) == (rec.time_scale == 1.0) and rec.stop_s > 0
+        assert rec.stop_s is None and n_path == Y.shape[0]
+        assert (n_path == n_steps) == (rec.time_scale == 1.0)
         np.testing.assert_allclose(Y, np.clip(raw, lo, hi), atol=1e-12)
         assert rec.clipped == bool(np.any((raw < lo - 1e-9) | (raw > hi + 1e-9)))
         assert rec.limits == "data" and rec.model_hash == fitted.model_hash

@@ -39,6 +39,10 @@ ControllerTopic = Annotated[list[str] | None, typer.Option(
     "campaign, in the campaign's topic order.")]
 StrictLimits = Annotated[bool, typer.Option(
     "--strict-limits", help="Refuse a proposal that would have to be slowed down or clipped.")]
+StopAtRest = Annotated[bool, typer.Option(
+    "--stop-at-rest", help="End every proposal at rest: each joint brakes from the path's last "
+    "velocity within its acceleration limit (joint_trajectory_controller from Iron on refuses a "
+    "trajectory that ends moving). The end pose moves on by v^2 / (2 a) per joint.")]
 MaxVelocity = Annotated[list[str] | None, typer.Option(
     "--max-velocity", help="Velocity limit, all joints (V) or one (JOINT=V); repeatable; wins "
     "over the URDF.")]
@@ -62,7 +66,8 @@ def propose_command(campaign: CampaignDir = Path("campaign"), mode: Mode = MODE_
                     kappa: Kappa = None, lambda_: Lambda = None,
                     explore_rule: ExploreRule = None, n: N = 5, seed: Seed = 0,
                     urdf: Urdf = None, controller_topic: ControllerTopic = None,
-                    strict_limits: StrictLimits = False, max_velocity: MaxVelocity = None,
+                    strict_limits: StrictLimits = False, stop_at_rest: StopAtRest = False,
+                    max_velocity: MaxVelocity = None,
                     max_acceleration: MaxAcceleration = None,
                     position_limit: PositionLimit = None,
                     demo_margin: DemoMargin = DEMO_MARGIN_HELP_DEFAULT,
@@ -99,7 +104,8 @@ def propose_command(campaign: CampaignDir = Path("campaign"), mode: Mode = MODE_
                           position=parse_positions(position_limit or []),
                           demo_margin=demo_margin)
     execution = ExecutionOptions(controller_topics=tuple(controller_topic or ()), limits=limits,
-                                 strict=strict_limits, start_tolerance=start_tolerance)
+                                 strict=strict_limits, start_tolerance=start_tolerance,
+                                 stop_at_rest=stop_at_rest)
     config = ProposeConfig(mode=mode, kappa=kappa, explore=rule,
                            lambda_=DEFAULT_LAMBDA if lambda_ is None else lambda_, n=n,
                            seed=seed, urdf=urdf, execution=execution)

@@ -172,7 +172,8 @@ def make_executable(episode_ids: Sequence[str], W: np.ndarray, manifest: Manifes
     out = []
     for eid, w in zip(episode_ids, W, strict=True):
         try:
-            m = plan(w, manifest.n_basis, manifest.n_dofs, timing, limits, channels)
+            m = plan(w, manifest.n_basis, manifest.n_dofs, timing, limits, channels,
+                     stop_at_rest=options.stop_at_rest)
         except LimitError as e:
             raise LimitError(f"proposal {eid}: {e}") from None
         clipped = [c for c, flag in zip(channels, m.clipped, strict=True) if flag]

@@ -13,18 +13,21 @@ where a joint is clipped its velocity and acceleration are 0.
 
 The ProMP curve ends while still moving: the demonstrations were trimmed where their speed fell
 below 5% of its peak (``ingest.align.moving_span``), so the curve's last velocity is about that
-(0.1-0.15 rad/s on the sample logs), and ``joint_trajectory_controller`` (Iron and later)
-refuses a trajectory that ends moving. So every motion ends with a stop: each joint brakes at
-a constant deceleration from its last velocity ``v`` to rest over one common time ``T``, the
-shortest whole number of samples in which no joint decelerates faster than its acceleration
-limit (``T >= max_j |v_j| / a_j``):
+(0.1-0.2 rad/s on the sample logs), and ``joint_trajectory_controller`` (Iron and later)
+refuses a trajectory that ends moving. With ``stop_at_rest`` (``--stop-at-rest``) the motion
+ends with a stop: each joint brakes at a constant deceleration from its last velocity ``v`` to
+rest over one common time ``T``, the shortest whole number of samples in which no joint
+decelerates faster than its acceleration limit (``T >= max_j |v_j| / a_j``):
 
     q(t) = q_end + v t - v t^2 / (2 T),  qdot(t) = v (1 - t / T),  qddot = -v / T,  0 < t <= T
 
-so each joint moves on by ``v T / 2`` (about a millimetre-radian at the sample logs' speeds).
-The samples of the stop are below ingest's still threshold, which trims them off again when the
-execution is read back. A joint without an acceleration limit brakes at the path's own peak
-acceleration.
+so each joint moves on by ``v T / 2``, at least ``v^2 / (2 a)`` (~0.01-0.02 rad on the sample
+logs). The samples of the stop are mostly below ingest's still threshold, which trims them off
+again when the execution is read back. A joint without an acceleration limit brakes at the
+path's own peak acceleration. Not the default: the end pose moves on, and where the outcome is
+decided by the end pose (the simulated towel fold: where the edge is laid) that costs reward
+(``ordirl demo``: true reward 2.08 / 2.07 / 2.04 / 2.04 per iteration with the stop against
+2.14 / 2.17 / 2.19 / 2.21 without).
 """
 
 from __future__ import annotations
@@ -57,12 +60,14 @@ class ExecutionOptions:
         strict: refuse a proposal that would be slowed down or clipped (``--strict-limits``).
         start_tolerance: pre-flight warning when a proposal starts farther than this from every
             demonstration's start (joint units).
+        stop_at_rest: end every motion with the stop of the module doc (``--stop-at-rest``).
     """
 
     controller_topics: tuple[str, ...] = ()
     limits: LimitOptions = field(default_factory=LimitOptions)
     strict: bool = False
     start_tolerance: float = DEFAULT_START_TOLERANCE
+    stop_at_rest: bool = False
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "controller_topics", tuple(self.controller_topics))
@@ -161,9 +166,10 @@ def required_scale(w: np.ndarray, n_basis: int, n_dofs: int, duration_s: float,
 
 
 def plan(w: np.ndarray, n_basis: int, n_dofs: int, timing: Timing,
-         limits: JointLimits, channels: tuple[str, ...] | None = None) -> Motion:
+         limits: JointLimits, channels: tuple[str, ...] | None = None,
+         stop_at_rest: bool = False) -> Motion:
     """The motion of weights ``w (d * B,)`` at ``timing``'s rate, slowed to the limits
-    (``channels`` name the joints in an error)."""
+    (``channels`` name the joints in an error), ended at rest by a stop if ``stop_at_rest``."""
     rate = timing.rate_hz
     D0 = (timing.n_steps - 1) / rate  # the duration the samples span
     k, share_v, share_a = required_scale(w, n_basis, n_dofs, D0, limits)
@@ -182,17 +188,20 @@ def plan(w: np.ndarray, n_basis: int, n_dofs: int, timing: Timing,
                                                            promp.phase_grid(n_steps), D))
     _, Vf, Af = promp.trajectory_derivatives(w, n_basis, n_dofs, promp.phase_grid(PEAK_GRID), D)
     peak_v, peak_a = np.abs(Vf[0]).max(axis=0), np.abs(Af[0]).max(axis=0)
-    # The stop (module doc): at each joint's acceleration limit, or without one at the path's
-    # own peak acceleration (never below the speed it must lose over the path's duration).
-    brake = np.where(np.isfinite(limits.acceleration), limits.acceleration,
-                     max(float(peak_a.max()), float(np.abs(V[-1]).max()) / D))
-    Ys, Vs, As = stop(Y[-1], V[-1], brake, rate)
-    Y, V, A = np.vstack([Y, Ys]), np.vstack([V, Vs]), np.vstack([A, As])
+    n_stop = 0
+    if stop_at_rest:
+        # The stop (module doc): at each joint's acceleration limit, or without one at the
+        # path's own peak acceleration (never below the speed it must lose over the path).
+        brake = np.where(np.isfinite(limits.acceleration), limits.acceleration,
+                         max(float(peak_a.max()), float(np.abs(V[-1]).max()) / D))
+        Ys, Vs, As = stop(Y[-1], V[-1], brake, rate)
+        Y, V, A = np.vstack([Y, Ys]), np.vstack([V, Vs]), np.vstack([A, As])
+        n_stop = Ys.shape[0]
     t_ns = np.round(np.arange(Y.shape[0]) * (1e9 / rate)).astype(np.int64)
     clipped_Y, clipped = limits.clip(Y[None])
     at_limit = np.abs(clipped_Y[0] - Y) > 1e-9  # (T, d)
     V, A = np.where(at_limit, 0.0, V), np.where(at_limit, 0.0, A)
-    return Motion(t_ns, clipped_Y[0], V, A, D / D0, clipped[0], peak_v, peak_a, Ys.shape[0])
+    return Motion(t_ns, clipped_Y[0], V, A, D / D0, clipped[0], peak_v, peak_a, n_stop)
 
 
 def check_strict(episode_id: str, w: np.ndarray, n_basis: int, channels: tuple[str, ...],

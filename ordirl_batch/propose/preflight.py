@@ -188,7 +188,8 @@ def report(episode_id: str, channels: Sequence[str], t_s: np.ndarray, positions:
     if end_v > END_VELOCITY_TOL:
         warnings.append(f"still moving at the last point ({end_v:.3g}/s)" + (
             ": joint_trajectory_controller (Iron and later) refuses that unless "
-            "allow_nonzero_velocity_at_trajectory_end is true" if controller else ""))
+            "allow_nonzero_velocity_at_trajectory_end is true (or propose with --stop-at-rest)"
+            if controller else ""))
     over = [(f"{j.name} {kind} {100 * share:.0f}%", share if kind == "velocity" else share**0.5)
             for j in joints for kind, share in (("velocity", j.velocity_share),
                                                 ("acceleration", j.acceleration_share))

@@ -125,7 +125,7 @@ def propose(campaign_dir: str | Path, config: ProposeConfig | None = None) -> Pr
             clipped=bool(clipped.any()), believed_tier=p.believed_tier,
             lambda_=lambda_, seed=config.seed,
             clipped_channels=tuple(channels), limits=limits.source,
-            time_scale=plan.motion.time_scale, stop_s=plan.motion.stop_s,
+            time_scale=plan.motion.time_scale, stop_s=plan.motion.stop_s or None,
             joint_limits=limits.to_json(manifest.channels),
             p_top=float(pt))
         proposals.append(Proposal(record, manifest.tiers[p.believed_tier], folder,
