@@ -251,7 +251,7 @@ def test_preflight_distance_is_zero_for_a_decoded_training_episode(fresh_campaig
         rep = preflight.report("x", manifest.channels, m.t_ns * 1e-9, m.positions,
                                m.velocities, m.accelerations, limits, m.time_scale, demos)
         assert m.stop_steps == 0 and rep.end_velocity > 0.0
-        # With the stop, the refit leaves it out (as ingest trims it): the same distance.
+        # With the stop, the refit leaves it out (it compares the path): the same distance.
         m = plan(w, manifest.n_basis, manifest.n_dofs, timing, limits, stop_at_rest=True)
         rep = preflight.report("x", manifest.channels, m.t_ns * 1e-9, m.positions,
                                m.velocities, m.accelerations, limits, m.time_scale, demos,

@@ -22,12 +22,12 @@ decelerates faster than its acceleration limit (``T >= max_j |v_j| / a_j``):
     q(t) = q_end + v t - v t^2 / (2 T),  qdot(t) = v (1 - t / T),  qddot = -v / T,  0 < t <= T
 
 so each joint moves on by ``v T / 2``, at least ``v^2 / (2 a)`` (up to 0.012 rad on the sample
-campaign, a 0.15 s stop). The samples of the stop are mostly below ingest's still threshold, which
-trims them off again when the execution is read back. A joint without an acceleration limit brakes
-at the path's own peak acceleration. Not the default: the end pose moves on, and where the outcome
-is decided by the end pose (the simulated towel fold: where the edge is laid) that costs reward
-(``ordirl demo``: true reward 2.08 / 2.07 / 2.04 / 2.04 per iteration with the stop against 2.14 /
-2.17 / 2.19 / 2.21 without).
+campaign, a 0.15 s stop). Ingest's still threshold (5% of the peak speed) keeps most of the stop
+when the execution is read back (14 of its 15 samples on the sample campaign). A joint without an
+acceleration limit brakes at the path's own peak acceleration. Not the default: the end pose moves
+on, and where the outcome is decided by the end pose (the simulated towel fold: where the edge is
+laid) that costs reward (``ordirl demo``: true reward 2.08 / 2.07 / 2.04 / 2.04 per iteration with
+the stop against 2.14 / 2.17 / 2.19 / 2.21 without).
 """
 
 from __future__ import annotations

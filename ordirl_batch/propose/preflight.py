@@ -150,7 +150,7 @@ def report(episode_id: str, channels: Sequence[str], t_s: np.ndarray, positions:
         controller: the motion goes to a joint_trajectory_controller (a joint campaign; a pose
             campaign's channels are an end-effector path).
         stop_steps: the last samples that are the stop bringing the path to rest
-            (``motion.stop``): left out of the refit, as ingest trims them from the execution.
+            (``motion.stop``): left out of the refit, which compares the proposal's path.
     """
     Y, V, A = (np.asarray(a, dtype=np.float64) for a in (positions, velocities, accelerations))
     pv, pa = np.abs(V).max(axis=0), np.abs(A).max(axis=0)
