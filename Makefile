@@ -7,7 +7,8 @@ STAMP := $(VENV)/.installed
 .PHONY: install constraints demo test lint bench screenshots clean
 
 # torch is pinned to the CPU wheel (2.13.0) before anything else can pull a CUDA build; every other
-# package at the version of constraints.txt, the set the suite last passed on.
+# installed package at the version of constraints.txt, the set the suite last passed on (pip's
+# isolated build of the editable install, hatchling, is not constrained).
 $(STAMP): pyproject.toml constraints.txt
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip

@@ -367,12 +367,45 @@ def test_strict_check_names_the_joint_and_kind():
         check_strict("p", w, B, ("a", "b"), timing, lim_pos)
     m = plan(w, B, d, timing, lim_pos)
     assert m.clipped.tolist() == [True, False] and m.positions[:, 0].max() == 0.5
-    n = m.positions.shape[0] - m.stop_steps  # the path; then its stop, held at the limit here
-    raw = promp.trajectory(w, B, d, n_steps=n)[0, :, 0]
+    raw = promp.trajectory(w, B, d, n_steps=m.positions.shape[0])[0, :, 0]
     beyond = raw > 0.5 + 1e-9
-    assert beyond.sum() > 5 and np.all(m.velocities[:n][beyond, 0] == 0)
-    assert np.all(m.velocities[:n][~beyond, 0] > 0)
-    assert np.all(m.positions[n:, 0] == 0.5) and np.all(m.velocities[n:] == 0)
+    assert beyond.sum() > 5 and np.all(m.velocities[beyond, 0] == 0)
+    assert np.all(m.velocities[~beyond, 0] > 0)
+    # --stop-at-rest: joint a ends held at its limit and b at rest, so there is nothing to stop.
+    held = plan(w, B, d, timing, lim_pos, stop_at_rest=True)
+    assert held.stop_steps == 0 and np.array_equal(held.positions, m.positions)
+
+
+def test_a_stop_near_a_position_limit_slows_the_motion_instead_of_braking_past_the_limit():
+    """A path ending 1 mm-rad before a limit at 0.5 rad/s cannot stop there at 1 rad/s^2
+    (it needs 0.125 rad): the whole motion is slowed until its stop fits, every sample within
+    the position and acceleration limits; --strict-limits refuses it in one line. A joint
+    without an acceleration limit brakes at its own peak acceleration on the path."""
+    from ordirl_batch.propose.motion import check_strict_stop
+
+    B, d = 6, 2
+    timing = Timing(100.0, 1.0)
+    w = np.concatenate([np.linspace(0.0, 0.5, B), np.linspace(0.0, 0.2, B)])
+    s_end = promp.trajectory_derivatives(w, B, d, np.ones(1), duration_s=1.0)
+    q_end, v_end = s_end[0][0, 0], s_end[1][0, 0]
+    assert v_end[0] > 0.05 and v_end[1] > 0.01
+    lim = joint_limits.JointLimits(np.array([-5.0, -5.0]), np.array([q_end[0] + 1e-3, 5.0]),
+                                   "urdf", velocity=np.array([10.0, 10.0]),
+                                   acceleration=np.array([1.0, np.inf]))
+    free = plan(w, B, d, timing, dataclasses.replace(lim, upper=np.array([5.0, 5.0])),
+                stop_at_rest=True)
+    m = plan(w, B, d, timing, lim, stop_at_rest=True)
+    assert free.time_scale == 1.0 and m.time_scale > 1.5
+    assert not m.clipped.any() and np.all(m.positions <= lim.upper + 1e-12)
+    assert np.abs(m.accelerations[:, 0]).max() <= 1.0 + 1e-9
+    np.testing.assert_array_equal(m.velocities[-1], 0.0)
+    # joint b (no acceleration limit) brakes at its own peak acceleration on the path, not a's
+    n = free.stop_steps
+    assert np.abs(free.accelerations[-n:-1, 1]).max() <= free.peak_acceleration[1] * (1 + 1e-9)
+    with pytest.raises(LimitError, match=r"^--strict-limits: proposal p, joint 'a': its path "
+                                         r"ends 0\.001 from its position limit"):
+        check_strict_stop("p", m, lim, ("a", "b"))
+    check_strict_stop("p", free, lim, ("a", "b"))  # a stop within every limit passes
 
 
 def test_one_joint_trajectory_per_arm(tmp_path):
@@ -528,3 +561,17 @@ def test_stop_at_rest_option_of_the_command(fitted_campaign_template, tmp_path):
         (tr,) = read_trajectories(f)
         rec = parse_proposal_record(read_episode(f).metadata[PROPOSAL_METADATA])
         assert rec.stop_s > 0 and np.all(tr.velocities[-1] == 0)
+
+
+def test_stop_at_rest_is_refused_for_a_pose_campaign():
+    """A pose campaign's proposals are end-effector paths with no JointTrajectory (and their
+    quaternion components would not brake as a rotation): the option is refused in one line."""
+    from ordirl_batch.constants import FOXGLOVE_POSE_SCHEMA, POSE_CHANNELS
+    from ordirl_batch.propose.export import make_executable
+
+    manifest = Manifest(tiers=("bad", "good"), channels=POSE_CHANNELS, topic="/ee_pose",
+                        schema_name=FOXGLOVE_POSE_SCHEMA, n_basis=4, n_phase=50)
+    lim = joint_limits.JointLimits(np.full(7, -5.0), np.full(7, 5.0), "urdf")
+    with pytest.raises(InputDataError, match=r"^--stop-at-rest applies to joint campaigns"):
+        make_executable(["p"], np.zeros((1, 28)), manifest, None, Timing(50.0, 0.4), lim,
+                        ExecutionOptions(stop_at_rest=True))

@@ -203,12 +203,42 @@ def test_teardown_runs_beside_the_caller_and_join_waits_and_reraises():
     t.join()  # nothing left
 
 
-def test_the_local_pool_does_not_fork_a_process_that_has_loaded_ray():
+def test_the_local_pool_does_not_fork_a_process_that_has_loaded_ray(tmp_path):
     """Ray's gRPC threads and objects do not survive a fork: a forked worker crashed (SIGSEGV
     in Ray's GcsClient destructor, a BrokenProcessPool in ``ingest``) when the ingesting process
-    had Ray initialised. Such a process starts its workers by ``spawn``; any other, by ``fork``."""
-    code = ("import ordirl_batch.ingest.pool as p; before = p._start_method(); import ray; "
-            "print(before, p._start_method())")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+    had Ray initialised. Such a process starts its workers by ``spawn``; any other, by ``fork``
+    (asked of the pool's own workers, in a script of its own)."""
+    pytest.importorskip("ray")
+    probe = tmp_path / "probe.py"
+    probe.write_text(
+        "import multiprocessing as mp, pathlib\n"
+        "from ordirl_batch.ingest.pool import map_files\n"
+        "def how(f, spec):\n"
+        "    return mp.get_start_method(allow_none=True)\n"
+        "if __name__ == '__main__':\n"
+        "    files = [pathlib.Path(str(i)) for i in range(8)]\n"
+        "    before = set(map_files(how, files, None, workers=2, progress=False))\n"
+        "    import ray  # noqa: F401\n"
+        "    after = set(map_files(how, files, None, workers=2, progress=False))\n"
+        "    print(*before, *after)\n")
+    out = subprocess.run([sys.executable, str(probe)], capture_output=True, text=True,
                          check=True, env={**os.environ, "PYTHONPATH": str(REPO)})
     assert out.stdout.split() == ["fork", "spawn"]
+
+
+def test_a_dead_worker_is_one_line_that_says_why_spawn_needs_a_main_guard(tmp_path):
+    """A script without a ``__main__`` guard that has loaded Ray: its spawned workers re-run it
+    and die; the error says so in one line (it was a bare BrokenProcessPool)."""
+    pytest.importorskip("ray")
+    probe = tmp_path / "unguarded.py"
+    probe.write_text("import pathlib\nimport ray  # noqa: F401\n"
+                     "from ordirl_batch.ingest.pool import map_files\n"
+                     "def one(f, spec):\n    return 1\n"
+                     "map_files(one, [pathlib.Path(str(i)) for i in range(8)], None, workers=2, "
+                     "progress=False)\n")
+    out = subprocess.run([sys.executable, str(probe)], capture_output=True, text=True,
+                         env={**os.environ, "PYTHONPATH": str(REPO)}, timeout=120)
+    last = out.stderr.strip().splitlines()[-1]
+    assert out.returncode != 0
+    assert last.startswith("ordirl_batch.errors.OrdirlError: a worker process of the local "
+                           "pool died") and "if __name__ == '__main__':" in last

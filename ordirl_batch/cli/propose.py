@@ -42,7 +42,9 @@ StrictLimits = Annotated[bool, typer.Option(
 StopAtRest = Annotated[bool, typer.Option(
     "--stop-at-rest", help="End every proposal at rest: each joint brakes from the path's last "
     "velocity within its acceleration limit (joint_trajectory_controller from Iron on refuses a "
-    "trajectory that ends moving). The end pose moves on by v^2 / (2 a) per joint.")]
+    "trajectory that ends moving). The end pose moves on by v T / 2 per joint (T: the stop's "
+    "time); a path ending too close to a position limit is slowed down until its stop fits. "
+    "Joint campaigns only.")]
 MaxVelocity = Annotated[list[str] | None, typer.Option(
     "--max-velocity", help="Velocity limit, all joints (V) or one (JOINT=V); repeatable; wins "
     "over the URDF.")]

@@ -26,6 +26,7 @@ import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 from typing import TypeVar
 
@@ -101,9 +102,10 @@ def _local(fn, files: Sequence[Path], spec, workers: int,
         for b, batch in enumerate(batches):
             yield b, *_run_batch(fn, batch, spec)
         return
+    method = _start_method()
     pool = ProcessPoolExecutor(max_workers=workers, initializer=_die_with_parent,
                                initargs=(os.getpid(),),
-                               mp_context=multiprocessing.get_context(_start_method()))
+                               mp_context=multiprocessing.get_context(method))
     try:
         futures = {pool.submit(_run_batch, fn, batch, spec): b for b, batch in enumerate(batches)}
         pending = set(futures)
@@ -111,6 +113,12 @@ def _local(fn, files: Sequence[Path], spec, workers: int,
             done, pending = wait(pending, return_when=FIRST_COMPLETED)
             for fut in sorted(done, key=futures.get):
                 yield futures[fut], *fut.result()
+    except BrokenProcessPool:
+        hint = ("; this process has loaded Ray, so the workers were spawned: a script must start "
+                "its work under `if __name__ == '__main__':`" if method == "spawn" else "")
+        raise OrdirlError(f"a worker process of the local pool died before finishing its "
+                          f"files (killed, out of memory, or a crash){hint}; `--workers 1` "
+                          f"reads in this process") from None
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
 

@@ -34,12 +34,18 @@ from ordirl_batch.constants import (
     MODEL_DIR,
     PROPOSAL_METADATA,
 )
-from ordirl_batch.errors import CampaignError, LimitError
+from ordirl_batch.errors import CampaignError, InputDataError, LimitError
 from ordirl_batch.io.mcap_writer import JointStateTopic, TrajectoryMessage, write_episode
 from ordirl_batch.propose import preflight
 from ordirl_batch.propose.decode import Timing
 from ordirl_batch.propose.limits import JointLimits
-from ordirl_batch.propose.motion import ExecutionOptions, Motion, check_strict, plan
+from ordirl_batch.propose.motion import (
+    ExecutionOptions,
+    Motion,
+    check_strict,
+    check_strict_stop,
+    plan,
+)
 from ordirl_batch.propose.record import ProposalRecord
 from ordirl_batch.schemas import validate
 
@@ -165,6 +171,9 @@ def make_executable(episode_ids: Sequence[str], W: np.ndarray, manifest: Manifes
     ``LimitError`` before anything is written.
     """
     channels = tuple(manifest.channels)
+    if options.stop_at_rest and manifest.schema_name != JOINT_STATE_SCHEMA:
+        raise InputDataError(f"--stop-at-rest applies to joint campaigns ({JOINT_STATE_SCHEMA}); "
+                             f"this campaign's proposals are {manifest.schema_name} poses")
     if options.strict:
         for eid, w in zip(episode_ids, W, strict=True):
             check_strict(eid, w, manifest.n_basis, channels, timing, limits)
@@ -176,6 +185,8 @@ def make_executable(episode_ids: Sequence[str], W: np.ndarray, manifest: Manifes
                      stop_at_rest=options.stop_at_rest)
         except LimitError as e:
             raise LimitError(f"proposal {eid}: {e}") from None
+        if options.strict:
+            check_strict_stop(eid, m, limits, channels)
         clipped = [c for c, flag in zip(channels, m.clipped, strict=True) if flag]
         report = preflight.report(eid, channels, m.t_ns * 1e-9, m.positions, m.velocities,
                                   m.accelerations, limits, m.time_scale, demos, clipped,

@@ -24,10 +24,13 @@ decelerates faster than its acceleration limit (``T >= max_j |v_j| / a_j``):
 so each joint moves on by ``v T / 2``, at least ``v^2 / (2 a)`` (up to 0.012 rad on the sample
 campaign, a 0.15 s stop). Ingest's still threshold (5% of the peak speed) keeps most of the stop
 when the execution is read back (14 of its 15 samples on the sample campaign). A joint without an
-acceleration limit brakes at the path's own peak acceleration. Not the default: the end pose moves
-on, and where the outcome is decided by the end pose (the simulated towel fold: where the edge is
-laid) that costs reward (``ordirl demo``: true reward 2.08 / 2.07 / 2.04 / 2.04 per iteration with
-the stop against 2.14 / 2.17 / 2.19 / 2.21 without).
+acceleration limit brakes at its own peak acceleration on the path. The stop stays inside the
+position limits: where braking at the acceleration limit would carry a joint past one, the whole
+motion is slowed uniformly, as for any limit, until its stop fits (``--strict-limits`` refuses
+that); beyond ``MAX_TIME_SCALE`` the stop brakes harder than the limit and the pre-flight says so.
+Not the default: the end pose moves on, and where the outcome is decided by the end pose (the
+simulated towel fold: where the edge is laid) that costs reward (``ordirl demo``: true reward 2.08 /
+2.07 / 2.04 / 2.04 per iteration with the stop against 2.14 / 2.17 / 2.19 / 2.21 without).
 """
 
 from __future__ import annotations
@@ -46,6 +49,8 @@ from ordirl_batch.propose.preflight import DEFAULT_START_TOLERANCE
 # Slower than this is almost surely a limit in the wrong units (deg/s for rad/s), and would make a
 # file of millions of points: refused with a message instead.
 MAX_TIME_SCALE = 100.0
+STOP_SCALE_TRIES = 8  # slow-downs tried for a stop that does not fit (plan, --stop-at-rest)
+STOP_SCALE_MARGIN = 1.01  # each a little more than the deceleration asks (whole samples)
 
 
 @dataclass(frozen=True)
@@ -126,17 +131,22 @@ def path_samples(t_ns: np.ndarray, stop_s: float | None) -> int:
     return int(np.count_nonzero(t_ns <= t_ns[-1] - stop_s * 1e9 + half_step))
 
 
-def stop(q: np.ndarray, v: np.ndarray, a: np.ndarray,
-         rate_hz: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def stop(q: np.ndarray, v: np.ndarray, a: np.ndarray, rate_hz: float,
+         room: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The stop after a path's last sample (module doc): positions, velocities and
     accelerations ``(n, d)`` at the ``n`` samples ``1 / rate_hz`` apart that follow it.
 
     Args:
         q, v: ``(d,)`` the last position and velocity.
         a: ``(d,)`` the deceleration each joint may use, ``> 0`` where ``v != 0``.
+        room: ``(d,)`` how far each joint may still move in the direction of ``v`` before its
+            position limit (``inf``: unbounded; default: unbounded).
 
-    ``n`` is the fewest samples in which ``|v_j| / (n / rate_hz) <= a_j`` for every joint; the
-    last sample is at rest (velocity and acceleration 0). ``n = 0`` when ``v`` is 0.
+    ``n`` is the fewest samples in which ``|v_j| / (n / rate_hz) <= a_j`` for every joint,
+    unless a joint would then travel past its limit (``|v_j| T / 2 > room_j``): then the most
+    samples that keep every joint inside (at least 1), and the deceleration exceeds ``a`` (the
+    accelerations say by how much; the pre-flight reports it). The last sample is at rest
+    (velocity and acceleration 0). ``n = 0`` when ``v`` is 0.
     """
     moving = v != 0.0
     if not moving.any():
@@ -144,6 +154,9 @@ def stop(q: np.ndarray, v: np.ndarray, a: np.ndarray,
         return empty, empty, empty
     T_min = float(np.max(np.abs(v[moving]) / a[moving]))
     n = max(1, math.ceil(T_min * rate_hz - 1e-9))
+    if room is not None:
+        T_max = float(np.min(2.0 * np.maximum(room[moving], 0.0) / np.abs(v[moving])))
+        n = min(n, max(1, math.floor(T_max * rate_hz + 1e-9)))
     T = n / rate_hz
     t = (np.arange(1, n + 1) / rate_hz)[:, None]  # (n, 1)
     Y = q[None] + v[None] * t - v[None] * t**2 / (2.0 * T)
@@ -180,21 +193,30 @@ def plan(w: np.ndarray, n_basis: int, n_dofs: int, timing: Timing,
                          f"{channels[j] if channels else j!r}: velocity {share_v[j]:.3g}x, "
                          f"acceleration {share_a[j]:.3g}x its limit); check the limits and their "
                          f"units (rad/s, rad/s^2)")
-    n_steps = timing.n_steps
-    if k > 1.0:
-        n_steps = math.ceil(k * D0 * rate - 1e-9) + 1  # round up: never faster than needed
-    D = (n_steps - 1) / rate
-    Y, V, A = (a[0] for a in promp.trajectory_derivatives(w, n_basis, n_dofs,
-                                                           promp.phase_grid(n_steps), D))
-    _, Vf, Af = promp.trajectory_derivatives(w, n_basis, n_dofs, promp.phase_grid(PEAK_GRID), D)
-    peak_v, peak_a = np.abs(Vf[0]).max(axis=0), np.abs(Af[0]).max(axis=0)
+    def sampled(k: float):
+        """The path slowed by ``k``: its duration, (Y, V, A) at its samples, its peaks."""
+        n_steps = timing.n_steps
+        if k > 1.0:
+            n_steps = math.ceil(k * D0 * rate - 1e-9) + 1  # round up: never faster than needed
+        D = (n_steps - 1) / rate
+        Y, V, A = (a[0] for a in promp.trajectory_derivatives(w, n_basis, n_dofs,
+                                                               promp.phase_grid(n_steps), D))
+        _, Vf, Af = promp.trajectory_derivatives(w, n_basis, n_dofs,
+                                                 promp.phase_grid(PEAK_GRID), D)
+        return D, Y, V, A, np.abs(Vf[0]).max(axis=0), np.abs(Af[0]).max(axis=0)
+
+    D, Y, V, A, peak_v, peak_a = sampled(k)
     n_stop = 0
     if stop_at_rest:
-        # The stop (module doc): at each joint's acceleration limit, or without one at the
-        # path's own peak acceleration (never below the speed it must lose over the path).
-        brake = np.where(np.isfinite(limits.acceleration), limits.acceleration,
-                         max(float(peak_a.max()), float(np.abs(V[-1]).max()) / D))
-        Ys, Vs, As = stop(Y[-1], V[-1], brake, rate)
+        for _ in range(STOP_SCALE_TRIES):
+            Ys, Vs, As, decel = _stop_of(Y[-1], V[-1], peak_a, D, limits, rate)
+            over = float(np.max(decel / limits.acceleration))
+            if over <= 1.0 + 1e-9 or k * math.sqrt(over) > MAX_TIME_SCALE:
+                break
+            # Too close to a position limit to stop within the acceleration limit: slow the
+            # whole motion (the stop's deceleration falls with the square of the speed).
+            k *= math.sqrt(over) * STOP_SCALE_MARGIN
+            D, Y, V, A, peak_v, peak_a = sampled(k)
         Y, V, A = np.vstack([Y, Ys]), np.vstack([V, Vs]), np.vstack([A, As])
         n_stop = Ys.shape[0]
     t_ns = np.round(np.arange(Y.shape[0]) * (1e9 / rate)).astype(np.int64)
@@ -202,6 +224,54 @@ def plan(w: np.ndarray, n_basis: int, n_dofs: int, timing: Timing,
     at_limit = np.abs(clipped_Y[0] - Y) > 1e-9  # (T, d)
     V, A = np.where(at_limit, 0.0, V), np.where(at_limit, 0.0, A)
     return Motion(t_ns, clipped_Y[0], V, A, D / D0, clipped[0], peak_v, peak_a, n_stop)
+
+
+def _deceleration(Vs: np.ndarray, v: np.ndarray, rate: float) -> np.ndarray:
+    """``(d,)`` the uniform deceleration of a stop of velocities ``Vs (n, d)`` after the last
+    path velocity ``v (d,)``: ``|v - Vs[-1]| / T`` (0 without a stop). Read from the velocities,
+    not from the samples' accelerations: a stop of one sample has only its last, at rest."""
+    if Vs.shape[0] == 0:
+        return np.zeros_like(v)
+    return np.abs(v - Vs[-1]) * rate / Vs.shape[0]
+
+
+def _stop_of(q: np.ndarray, v: np.ndarray, peak_a: np.ndarray, D: float, limits: JointLimits,
+             rate: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`stop` after a path ending at ``q`` with velocity ``v`` (``peak_a``: the path's
+    peak |acceleration| per joint, ``D`` its duration): at each joint's acceleration limit, or
+    without one at that joint's own peak acceleration on the path (at least the speed it must
+    lose over the path's duration); inside the position limits. A joint past its limit at the
+    end is held there (clipped, velocity 0): it has nothing to stop. Also returns each joint's
+    deceleration, ``(d,)``."""
+    brake = np.where(np.isfinite(limits.acceleration), limits.acceleration,
+                     np.maximum(peak_a, np.abs(v) / D))
+    room = np.where(v > 0, limits.upper - q, q - limits.lower)
+    v = np.where(room > 0, v, 0.0)
+    Ys, Vs, As = stop(q, v, brake, rate, room)
+    return Ys, Vs, As, _deceleration(Vs, v, rate)
+
+
+def check_strict_stop(episode_id: str, motion: Motion, limits: JointLimits,
+                      channels: tuple[str, ...]) -> None:
+    """Under ``--strict-limits --stop-at-rest``, after :func:`check_strict` passed the path (so
+    the path alone needs no slowing and no clipping): a :class:`LimitError` when the stop made
+    the motion slower (the path ends too close to a position limit to stop within the
+    acceleration limit at full speed), brakes harder than a limit, or is clipped."""
+    n = motion.stop_steps
+    if n == 0:
+        return
+    decel = _deceleration(motion.velocities[-n:], motion.velocities[-n - 1], 1e9 / float(
+        motion.t_ns[-1] - motion.t_ns[-2]))
+    over = decel > limits.acceleration * (1 + 1e-9)
+    if motion.time_scale > 1.0 or over.any() or motion.clipped.any():
+        v = motion.velocities[-n - 1]
+        room = np.where(v > 0, limits.upper - motion.positions[-n - 1],
+                        motion.positions[-n - 1] - limits.lower)
+        room_j = int(np.argmin(np.where(v != 0, room, np.inf)))
+        raise LimitError(f"--strict-limits: proposal {episode_id}, joint "
+                         f"{channels[room_j]!r}: its path ends {room[room_j]:.4g} from its "
+                         f"position limit, too close to stop at rest within the acceleration "
+                         f"limits; it would be slowed down by {motion.time_scale:.3f}x")
 
 
 def check_strict(episode_id: str, w: np.ndarray, n_basis: int, channels: tuple[str, ...],
