@@ -86,8 +86,10 @@ def _start_method() -> str:
     once), unless this process has loaded Ray, whose gRPC threads and objects do not survive a
     fork (a forked worker crashed in Ray's ``GcsClient`` destructor, SIGSEGV, when ``ingest``
     ran in a process with Ray initialised): then ``spawn``, a fresh interpreter per worker that
-    imports only what it unpickles (~0.1 s). Both keep the ingest process as the workers' parent,
-    which ``_die_with_parent`` relies on (``forkserver`` would not)."""
+    imports what it unpickles and the parent's ``__main__`` module (a script must guard its
+    work with ``if __name__ == "__main__":``; ~1 s more per ingest in a script that imports
+    torch). Both keep the ingest process as the workers' parent, which ``_die_with_parent``
+    relies on (``forkserver`` would not)."""
     return "spawn" if "ray" in sys.modules else "fork"
 
 

@@ -144,9 +144,9 @@ def stop(q: np.ndarray, v: np.ndarray, a: np.ndarray, rate_hz: float,
 
     ``n`` is the fewest samples in which ``|v_j| / (n / rate_hz) <= a_j`` for every joint,
     unless a joint would then travel past its limit (``|v_j| T / 2 > room_j``): then the most
-    samples that keep every joint inside (at least 1), and the deceleration exceeds ``a`` (the
-    accelerations say by how much; the pre-flight reports it). The last sample is at rest
-    (velocity and acceleration 0). ``n = 0`` when ``v`` is 0.
+    samples that keep every joint inside (at least 1), and the deceleration ``|v| / T`` exceeds
+    ``a`` (:func:`plan` slows the motion instead). The last sample is at rest (velocity and
+    acceleration 0). ``n = 0`` when ``v`` is 0.
     """
     moving = v != 0.0
     if not moving.any():
@@ -208,11 +208,12 @@ def plan(w: np.ndarray, n_basis: int, n_dofs: int, timing: Timing,
     D, Y, V, A, peak_v, peak_a = sampled(k)
     n_stop = 0
     if stop_at_rest:
-        for _ in range(STOP_SCALE_TRIES):
+        for attempt in range(STOP_SCALE_TRIES):
             Ys, Vs, As, decel = _stop_of(Y[-1], V[-1], peak_a, D, limits, rate)
             over = float(np.max(decel / limits.acceleration))
-            if over <= 1.0 + 1e-9 or k * math.sqrt(over) > MAX_TIME_SCALE:
-                break
+            if (over <= 1.0 + 1e-9 or attempt == STOP_SCALE_TRIES - 1
+                    or k * math.sqrt(over) > MAX_TIME_SCALE):
+                break  # the stop is always the one of the path as sampled last
             # Too close to a position limit to stop within the acceleration limit: slow the
             # whole motion (the stop's deceleration falls with the square of the speed).
             k *= math.sqrt(over) * STOP_SCALE_MARGIN
