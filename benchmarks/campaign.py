@@ -71,6 +71,7 @@ def _propose(campaign: Path, mode: str, seed: int, iteration: int, quick: bool) 
     from ordirl_batch.acquisition.top_tier import TopTierOptions
     from ordirl_batch.acquisition.ucb import UcbOptions
     from ordirl_batch.propose.config import DEFAULT_EXPLORE, DEFAULT_LAMBDA, ProposeConfig
+    from ordirl_batch.propose.motion import ExecutionOptions
     from ordirl_batch.propose.stage import propose
 
     ucb = UcbOptions(n_candidates=256, n_starts=1, maxiter=10) if quick else UcbOptions()
@@ -81,6 +82,7 @@ def _propose(campaign: Path, mode: str, seed: int, iteration: int, quick: bool) 
     lambda_ = float(kw.pop("lambda", DEFAULT_LAMBDA))
     explore = kw.pop("rule", DEFAULT_EXPLORE)
     landing = bool(int(kw.pop("land", 1)))
+    execution = ExecutionOptions(stop_at_rest=bool(int(kw.pop("stop", 0))))
     flags = ("landing", "novel")
     ints = ("n_candidates", "n_mixtures", "k_min", "best_mixtures")
     kw = {k: v if k == "criterion" else int(v) if k in ints else bool(int(v))
@@ -88,7 +90,8 @@ def _propose(campaign: Path, mode: str, seed: int, iteration: int, quick: bool) 
     top = TopTierOptions(**kw)
     report = propose(campaign, ProposeConfig(mode=mode, n=BATCH, seed=seed * 1000 + iteration,
                                              progress=False, ucb=ucb, top=top, lambda_=lambda_,
-                                             explore=explore, landing=landing))
+                                             explore=explore, landing=landing,
+                                             execution=execution))
     return sorted(report.directory.glob("*.mcap"))
 
 
@@ -149,9 +152,10 @@ def run_method(method: str, base: Path, work: Path, family, seed: int, iteration
     t0 = time.perf_counter()
     rows, best = [], demo_best
     for it in range(1, iterations + 1):
-        if it > 1 and method not in BASELINES:
+        baseline = method.partition(":")[0] in BASELINES
+        if it > 1 and not baseline:
             fit_campaign(camp, _fit_config(family, seed, quick))
-        if method in BASELINES:
+        if baseline:
             files = baseline_batch(method, camp, BATCH, seed, it, camp / "candidates" / f"{it:03d}",
                                    quick)
         else:

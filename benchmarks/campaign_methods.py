@@ -42,18 +42,30 @@ def _dataset(campaign_dir: Path):
     return manifest, df, W, np.asarray(tier_index(df))
 
 
-def write_weights(campaign_dir: Path, W: np.ndarray, out: Path, prefix: str) -> list[Path]:
+def write_weights(campaign_dir: Path, W: np.ndarray, out: Path, prefix: str,
+                  stop_at_rest: bool = False) -> list[Path]:
     """ProMP weights ``(n, D)`` -> trajectories at the demos' timing, clipped to the recorded
-    joint range (as ``propose`` does), written as ``out/<prefix>_NN.mcap``."""
+    joint range (as ``propose`` does), written as ``out/<prefix>_NN.mcap``. ``stop_at_rest``:
+    planned as ``propose --stop-at-rest`` plans ours (``motion.plan``: the demos' limits, the
+    stop at the end), so that a comparison with the stop is like with like."""
+    from ordirl_batch.propose.motion import plan
+
     manifest, df, _, _ = _dataset(campaign_dir)
     timing = timing_from_dataset(df)
-    Y = promp.trajectory(W, manifest.n_basis, manifest.n_dofs, n_steps=timing.n_steps)
-    Y, _ = joint_limits.from_dataset(df).clip(Y)
+    if stop_at_rest:
+        limits = joint_limits.resolve(manifest.channels, df, manifest.n_basis)
+        motions = [plan(w, manifest.n_basis, manifest.n_dofs, timing, limits, stop_at_rest=True)
+                   for w in W]
+        paths_of = [(m.t_ns, m.positions) for m in motions]
+    else:
+        Y = promp.trajectory(W, manifest.n_basis, manifest.n_dofs, n_steps=timing.n_steps)
+        Y, _ = joint_limits.from_dataset(df).clip(Y)
+        paths_of = [(timing.t_ns(), y) for y in Y]
     out.mkdir(parents=True, exist_ok=True)
     paths = []
-    for i, y in enumerate(Y):
+    for i, (t_ns, y) in enumerate(paths_of):
         path = out / f"{prefix}_{i:02d}.mcap"
-        write_episode(path, timing.t_ns(), y, manifest.channels, joint_topic=manifest.topic)
+        write_episode(path, t_ns, y, manifest.channels, joint_topic=manifest.topic)
         paths.append(path)
     return paths
 
@@ -118,7 +130,12 @@ def qeubo_weights(campaign_dir: Path, n: int, seed: int, quick: bool = False) ->
 
 def baseline_batch(method: str, campaign_dir: Path, n: int, seed: int, iteration: int,
                    out: Path, quick: bool = False) -> list[Path]:
-    """Write one baseline batch of ``n`` into ``out``; returns the files."""
+    """Write one baseline batch of ``n`` into ``out``; returns the files. ``method`` may carry
+    ``:stop=1`` (executed with the stop at rest, as ``propose --stop-at-rest``)."""
+    method, _, opts = method.partition(":")
+    stop_at_rest = opts == "stop=1"
+    if opts and not stop_at_rest:
+        raise ValueError(f"unknown baseline option {opts!r} (only stop=1)")
     rng = np.random.default_rng([seed, iteration, BASELINES.index(method)])
     if method == "elite":
         W = elite_weights(campaign_dir, n, rng)
@@ -130,4 +147,4 @@ def baseline_batch(method: str, campaign_dir: Path, n: int, seed: int, iteration
         W = qeubo_weights(campaign_dir, n, seed * 1000 + iteration, quick)
     else:
         raise ValueError(f"unknown baseline {method!r}")
-    return write_weights(campaign_dir, W, out, f"b{iteration:03d}")
+    return write_weights(campaign_dir, W, out, f"b{iteration:03d}", stop_at_rest)

@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import pytest
 
 
 def test_campaign_benchmark_quick_run(tmp_path):
@@ -57,3 +58,22 @@ def test_qeubo_batch_is_the_same_for_a_seed_whatever_numpys_global_state(fresh_c
     np.testing.assert_array_equal(a, b)
     np.random.seed(1)
     np.testing.assert_array_equal(after, np.random.get_state()[1])  # the caller's state is back
+
+
+def test_a_baseline_with_the_stop_is_planned_as_propose_plans_ours(fresh_campaign, tmp_path):
+    """``elite:stop=1`` executes the same mixtures, each followed by the stop at rest of
+    ``propose --stop-at-rest`` (like with like beside ``top:stop=1``); another option fails."""
+    from benchmarks.campaign_methods import baseline_batch
+    from ordirl_batch.io.mcap_reader import read_episode
+
+    plain = baseline_batch("elite", fresh_campaign, 2, 0, 1, tmp_path / "plain")
+    stopped = baseline_batch("elite:stop=1", fresh_campaign, 2, 0, 1, tmp_path / "stop")
+    for a, b in zip(plain, stopped, strict=True):
+        ya, yb = read_episode(a).positions, read_episode(b).positions
+        n = ya.shape[0]
+        assert yb.shape[0] > n  # the stop's samples follow the path
+        np.testing.assert_allclose(yb[:n], ya, atol=1e-9)  # same path (not slowed here)
+        step = np.abs(np.diff(yb, axis=0)).max(axis=1)
+        assert step[-1] < 0.2 * step[n - 2]  # the last step: almost at rest
+    with pytest.raises(ValueError, match="only stop=1"):
+        baseline_batch("elite:stop=2", fresh_campaign, 2, 0, 1, tmp_path / "bad")
