@@ -151,8 +151,8 @@ def run_method(method: str, base: Path, work: Path, family, seed: int, iteration
     shutil.copytree(base, camp)
     t0 = time.perf_counter()
     rows, best = [], demo_best
+    baseline = method.partition(":")[0] in BASELINES
     for it in range(1, iterations + 1):
-        baseline = method.partition(":")[0] in BASELINES
         if it > 1 and not baseline:
             fit_campaign(camp, _fit_config(family, seed, quick))
         if baseline:

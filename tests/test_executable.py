@@ -252,14 +252,15 @@ def test_preflight_distance_is_zero_for_a_decoded_training_episode(fresh_campaig
                                m.velocities, m.accelerations, limits, m.time_scale, demos)
         assert m.stop_steps == 0 and rep.end_velocity > 0.0
         # With the stop, the refit leaves it out (it compares the path): the same distance.
-        m = plan(w, manifest.n_basis, manifest.n_dofs, timing, limits, stop_at_rest=True)
-        rep = preflight.report("x", manifest.channels, m.t_ns * 1e-9, m.positions,
-                               m.velocities, m.accelerations, limits, m.time_scale, demos,
-                               stop_steps=m.stop_steps)
-        assert m.stop_steps > 0 and rep.end_velocity == 0.0
-        assert rep.nearest_demo == df["episode_id"][k]
-        assert rep.demo_distance < 1e-6 * rep.demo_spread
-        assert rep.start_offset < 1e-6 and not any("starts" in w for w in rep.warnings)
+        s = plan(w, manifest.n_basis, manifest.n_dofs, timing, limits, stop_at_rest=True)
+        rep_s = preflight.report("x", manifest.channels, s.t_ns * 1e-9, s.positions,
+                                 s.velocities, s.accelerations, limits, s.time_scale, demos,
+                                 stop_steps=s.stop_steps)
+        assert s.stop_steps > 0 and rep_s.end_velocity == 0.0
+        for r in (rep, rep_s):
+            assert r.nearest_demo == df["episode_id"][k]
+            assert r.demo_distance < 1e-6 * r.demo_spread
+            assert r.start_offset < 1e-6 and not any("starts" in w for w in r.warnings)
     # A proposal shifted by 0.2 rad on one joint starts away from every demonstration.
     w = np.asarray(df["weights"][0].to_list()).copy()
     w[: manifest.n_basis] += 0.2  # joint 0's weights: the whole curve moves by 0.2
@@ -398,10 +399,17 @@ def test_a_stop_near_a_position_limit_slows_the_motion_instead_of_braking_past_t
     assert free.time_scale == 1.0 and m.time_scale > 1.5
     assert not m.clipped.any() and np.all(m.positions <= lim.upper + 1e-12)
     assert np.abs(m.accelerations[:, 0]).max() <= 1.0 + 1e-9
+    # the stop's own deceleration, from its velocities (a one-sample stop shows none in A)
+    assert abs(m.velocities[-m.stop_steps - 1, 0]) / m.stop_s <= 1.0 + 1e-9
     np.testing.assert_array_equal(m.velocities[-1], 0.0)
-    # joint b (no acceleration limit) brakes at its own peak acceleration on the path, not a's
-    n = free.stop_steps
-    assert np.abs(free.accelerations[-n:-1, 1]).max() <= free.peak_acceleration[1] * (1 + 1e-9)
+    # Joint b (no acceleration limit) brakes at its own peak acceleration on the path, not at
+    # a's (2.5x larger): with a's limit high, b sets the stop's length, ceil(|v_b| / peak_b).
+    fast_a = dataclasses.replace(lim, upper=np.array([5.0, 5.0]),
+                                 acceleration=np.array([100.0, np.inf]))
+    b_sets = plan(w, B, d, timing, fast_a, stop_at_rest=True)
+    peak_b = b_sets.peak_acceleration[1]
+    assert b_sets.peak_acceleration[0] > 2 * peak_b
+    assert b_sets.stop_steps == int(np.ceil(v_end[1] / max(peak_b, v_end[1]) * 100.0 - 1e-9))
     with pytest.raises(LimitError, match=r"^--strict-limits: proposal p, joint 'a': its path "
                                          r"ends 0\.001 from its position limit"):
         check_strict_stop("p", m, lim, ("a", "b"))
