@@ -88,8 +88,8 @@ def _start_method() -> str:
     ran in a process with Ray initialised): then ``spawn``, a fresh interpreter per worker that
     imports what it unpickles and the parent's ``__main__`` module (a script must guard its
     work with ``if __name__ == "__main__":``; 1.1 s more per ingest, measured in a script
-    that imports Ray and the ingest stage). Both keep the ingest process as the workers' parent, which ``_die_with_parent``
-    relies on (``forkserver`` would not)."""
+    that imports Ray and the ingest stage). Both keep the ingest process as the workers'
+    parent, which ``_die_with_parent`` relies on (``forkserver`` would not)."""
     return "spawn" if "ray" in sys.modules else "fork"
 
 
